@@ -1,0 +1,1 @@
+"""Case plug-ins: one module per test problem, registered by entry points."""

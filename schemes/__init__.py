@@ -1,0 +1,1 @@
+"""Scheme plug-ins: one module per discretization, registered by entry points."""

@@ -1,0 +1,88 @@
+"""Shared base of the diffrax Runge-Kutta baselines.
+
+The semi-discrete equations as an explicit first-order ODE in ``(q, v)``
+(multipliers, where a model has them, eliminated at acceleration level), so
+nothing the baseline does not conserve by itself is projected back.  Fixed
+steps by default; adaptive (PID controller) when ``rtol``/``atol`` are given.
+``throw=False``: a solver failure is data (``sol.result``), not an exception.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vibench import Trajectory
+from vibench._compiled import compiled, timed
+from vibench._interfaces import AbstractCase, AbstractScheme
+
+MAX_STEPS = 2**31 - 1  # unbounded: ForwardMode runs a plain while_loop
+
+
+class DiffraxScheme(AbstractScheme):
+    symplectic: ClassVar[bool] = False
+    adaptive: ClassVar[bool] = True
+    model_kinds: ClassVar[frozenset[str]] = frozenset({"lagrangian"})
+    #: Runge-Kutta methods conserve linear invariants exactly (Hairer et al. IV.1)
+    conserves: ClassVar[frozenset[str]] = frozenset({"linear_momentum"})
+    stages: ClassVar[int]
+
+    def make_solver(self, adaptive: bool) -> diffrax.AbstractSolver:
+        raise NotImplementedError
+
+    def solve(self, case: AbstractCase, dt, steps, frames=201, rtol=None, atol=None, repeats=1):
+        model = case.model
+        adaptive = rtol is not None or atol is not None
+        prm = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in case.model_params().items()}
+        q0, v0 = (jnp.asarray(a, dtype=jnp.float64) for a in case.initial_state())
+        solver = self.make_solver(adaptive)
+        term = diffrax.ODETerm(lambda t, y, prm: (y[1], model.acceleration(y[0], y[1], prm)))
+        if adaptive:
+            controller = diffrax.PIDController(rtol=rtol or 0.0, atol=atol or 0.0)
+        else:
+            controller = diffrax.ConstantStepSize()
+
+        def run(prm, q0, v0, dt, steps):
+            t1 = dt * steps
+            ts = t1 * jnp.arange(frames) / (frames - 1)
+            sol = diffrax.diffeqsolve(
+                term, solver, t0=0.0, t1=t1, dt0=dt, y0=(q0, v0), args=prm,
+                saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
+                max_steps=MAX_STEPS, adjoint=diffrax.ForwardMode(), throw=False,
+            )
+            qs, vs = sol.ys
+            ps = jax.vmap(model.momentum, in_axes=(0, 0, None))(qs, vs, prm)
+            return sol.ts, qs, ps, sol.result._value, sol.stats["num_steps"], sol.stats.get(
+                "num_rejected_steps", jnp.asarray(0))
+
+        args = (prm, q0, v0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps))
+        key = (type(self).__name__, model.static_key(), frames, adaptive, rtol, atol)
+        exe, compile_s = compiled(key, lambda: run, args)
+        (ts, qs, ps, result, nsteps, nrej), wall = timed(exe, args, repeats)
+        qs, ps = np.asarray(qs), np.asarray(ps)
+        status, reason, failed = "ok", None, None
+        finite = np.all(np.isfinite(qs), axis=1) & np.all(np.isfinite(ps), axis=1)
+        if int(result) != 0:
+            status, reason = "failed", f"diffrax: {_result_message(int(result))}"
+        if not finite.all():
+            first = int(np.argmin(finite))
+            failed = int(round(first * steps / (frames - 1)))
+            if status == "ok":
+                status, reason = "unstable", f"state not finite by step {failed} (frame {first})"
+        nsteps = int(nsteps)
+        return Trajectory(
+            t=np.asarray(ts), q=qs, p=ps, status=status, reason=reason, failed_step=failed,
+            wall_time_s=wall, compile_time_s=compile_s, repeats=repeats,
+            stats={"newton_iterations": None, "num_steps": nsteps,
+                   "rhs_evals": nsteps * self.stages, "rejected_steps": int(nrej)},
+        )
+
+
+def _result_message(code: int) -> str:
+    """The first line of the text diffrax attaches to a ``RESULTS`` code."""
+    messages = diffrax.RESULTS._index_to_message
+    return messages[code].splitlines()[0] if 0 <= code < len(messages) else f"code {code}"

@@ -1,0 +1,101 @@
+"""Shared base of the variational (Lagrange-d'Alembert) one-step schemes.
+
+A member is mostly data: its discrete Lagrangian and discrete forces, written
+as functions ``L3(q0, q1, v)`` and ``f(q0, q1, v)`` of both end points and the
+discrete velocity ``v = (q1 - q0) / dt``.  The chain rule gives
+
+    D1 L_d = dL3/dq0 - dL3/dv / dt,     D2 L_d = dL3/dq1 + dL3/dv / dt,
+
+and the step passes ``q1 = q0 + delta`` and ``v = delta / dt`` separately: the
+velocity is formed without the cancellation of ``q1 - q0`` (which would put
+round-off of order ``|q| eps / dt`` into every momentum update), and a term
+of ``L3`` that depends on one end point only stays out of the other's
+derivative, which keeps the Newton Jacobian cheap.
+
+With no forces the discrete Noether theorem makes every momentum map of a
+symmetry of ``L_d`` an exact invariant; the Newton tolerance sits at round-off
+so that this holds to machine precision times the number of steps.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import ClassVar
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vibench import Trajectory
+from vibench._compiled import compiled, timed
+from vibench._interfaces import AbstractCase, AbstractModel, AbstractScheme
+from vibench._loops import NOT_FINITE, SOLVE_FAILED, frame_loop
+from vibench._newton import newton_solve
+
+
+class VariationalScheme(AbstractScheme):
+    symplectic: ClassVar[bool] = True
+    implicit: ClassVar[bool] = True
+    model_kinds: ClassVar[frozenset[str]] = frozenset({"lagrangian"})
+    newton_tol: ClassVar[float] = 1e-13
+    newton_maxiter: ClassVar[int] = 20
+
+    @abc.abstractmethod
+    def discrete_lagrangian(self, model: AbstractModel, q0, q1, v, dt, prm):
+        """``L3(q0, q1, v)``, the discrete Lagrangian with ``v = (q1 - q0) / dt``."""
+
+    @abc.abstractmethod
+    def discrete_forces(self, model: AbstractModel, q0, q1, v, dt, prm):
+        """``(f-, f+)``, the discrete Lagrange-d'Alembert forces at ``(q0, q1)``."""
+
+    def _step(self, model, prm, dt):
+        grads = jax.grad(self.discrete_lagrangian, argnums=(1, 2, 3))
+
+        def step(state):
+            q0, p0 = state
+
+            def residual(delta):
+                g0, _, gv = grads(model, q0, q0 + delta, delta / dt, dt, prm)
+                fm, _ = self.discrete_forces(model, q0, q0 + delta, delta / dt, dt, prm)
+                return p0 + g0 - gv / dt + fm
+
+            guess = dt * model.velocity(q0, p0, prm)
+            delta, its, ok = newton_solve(
+                residual, guess, tol=self.newton_tol, maxiter=self.newton_maxiter
+            )
+            q1, v = q0 + delta, delta / dt
+            _, g1, gv = grads(model, q0, q1, v, dt, prm)
+            _, fp = self.discrete_forces(model, q0, q1, v, dt, prm)
+            return (q1, g1 + gv / dt + fp), its, ok
+
+        return step
+
+    def solve(self, case: AbstractCase, dt, steps, frames=201, rtol=None, atol=None, repeats=1):
+        model = case.model
+        prm = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in case.model_params().items()}
+        q0, v0 = (jnp.asarray(a, dtype=jnp.float64) for a in case.initial_state())
+
+        def run(prm, q0, v0, dt, steps):
+            p0 = model.momentum(q0, v0, prm)
+            saved, ks, its, bad, code = frame_loop(self._step(model, prm, dt), (q0, p0), steps,
+                                                   frames)
+            return saved, ks, its, bad, code
+
+        args = (prm, q0, v0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps))
+        key = (type(self).__name__, model.static_key(), frames)
+        exe, compile_s = compiled(key, lambda: run, args)
+        ((qs, ps), ks, its, bad, code), wall = timed(exe, args, repeats)
+        bad, code = int(bad), int(code)
+        status, reason, failed = "ok", None, None
+        if code == NOT_FINITE:
+            status, reason, failed = "unstable", f"state not finite at step {bad}", bad
+        elif code == SOLVE_FAILED:
+            status, reason, failed = "failed", f"Newton did not converge at step {bad}", bad
+        taken = int(np.asarray(ks)[-1])
+        return Trajectory(
+            t=np.asarray(ks) * dt, q=np.asarray(qs), p=np.asarray(ps),
+            status=status, reason=reason, failed_step=failed,
+            wall_time_s=wall, compile_time_s=compile_s, repeats=repeats,
+            stats={"newton_iterations": int(its) / max(taken, 1), "num_steps": taken,
+                   "rhs_evals": None},
+        )

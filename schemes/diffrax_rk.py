@@ -1,0 +1,77 @@
+"""The diffrax Runge-Kutta baselines: each is a solver choice plus its declared order.
+
+Orders and stage counts from the diffrax documentation; Kvaerno5 is the
+implicit (ESDIRK) member, with diffrax's default Newton root finder.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar, final
+
+import diffrax
+import optimistix
+
+from schemes._diffrax_base import DiffraxScheme
+
+
+@final
+class DiffraxHeun(DiffraxScheme):
+    name: ClassVar[str] = "diffrax-heun"
+    description: ClassVar[str] = "diffrax Heun (explicit trapezoid RK, 2nd order), fixed or adaptive"
+    temporal_order: ClassVar[int] = 2
+    stages: ClassVar[int] = 2
+
+    def make_solver(self, adaptive):
+        return diffrax.Heun()
+
+
+@final
+class DiffraxTsit5(DiffraxScheme):
+    name: ClassVar[str] = "diffrax-tsit5"
+    description: ClassVar[str] = "diffrax Tsitouras 5(4) explicit RK, fixed or adaptive"
+    temporal_order: ClassVar[int] = 5
+    stages: ClassVar[int] = 6
+
+    def make_solver(self, adaptive):
+        return diffrax.Tsit5()
+
+
+@final
+class DiffraxDopri5(DiffraxScheme):
+    name: ClassVar[str] = "diffrax-dopri5"
+    description: ClassVar[str] = "diffrax Dormand-Prince 5(4) explicit RK, fixed or adaptive"
+    temporal_order: ClassVar[int] = 5
+    stages: ClassVar[int] = 6
+
+    def make_solver(self, adaptive):
+        return diffrax.Dopri5()
+
+
+@final
+class DiffraxDopri8(DiffraxScheme):
+    name: ClassVar[str] = "diffrax-dopri8"
+    description: ClassVar[str] = "diffrax Dormand-Prince 8(7) explicit RK, fixed or adaptive"
+    temporal_order: ClassVar[int] = 8
+    stages: ClassVar[int] = 12
+
+    def make_solver(self, adaptive):
+        return diffrax.Dopri8()
+
+
+@final
+class DiffraxKvaerno5(DiffraxScheme):
+    name: ClassVar[str] = "diffrax-kvaerno5"
+    description: ClassVar[str] = "diffrax Kvaerno 5(4) implicit ESDIRK (L-stable), fixed or adaptive"
+    temporal_order: ClassVar[int] = 5
+    implicit: ClassVar[bool] = True
+    stages: ClassVar[int] = 7
+
+    def make_solver(self, adaptive):
+        if adaptive:  # the PID controller's tolerances drive the Newton solves too
+            return diffrax.Kvaerno5()
+        # fixed steps: Chord (Jacobian once per step), not diffrax's default
+        # VeryChord, whose divergence test misfires on nearly linear stages.
+        # 1e-8 is the tightest tolerance the stiff rod's stages reach reliably
+        # in the max norm (1e-10 stalls at round-off and fails the step).
+        return diffrax.Kvaerno5(root_finder=optimistix.Chord(rtol=1e-8, atol=1e-8,
+                                                             norm=optimistix.max_norm))

@@ -1,0 +1,26 @@
+"""Case references: stretch3 equilibria and growth rates (physics.md sec. 7),
+free-rod-2d long-time conservation (the figures the issue asks for)."""
+
+import pytest
+
+from vibench import _registry
+from vibench._runner import Cell, run_cell
+
+SCHEMES = _registry.names("scheme")
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+@pytest.mark.parametrize("branch", [0, 1])
+def test_stretch3_stays_at_equilibrium_for_1e4_steps(scheme, branch):
+    row, _ = run_cell(Cell("stretch3", scheme, steps=10_000, params=(("branch", branch),)))
+    assert row["status"] == "ok", row["reason"]
+    assert row["case_equilibrium_deviation"] <= 1e-10
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+@pytest.mark.parametrize("branch, u0", [(0, 0.05), (0, 0.2), (1, 0.1)])
+def test_stretch3_growth_rate_matches_the_linearization(scheme, branch, u0):
+    row, _ = run_cell(Cell("stretch3", scheme, steps=10_000,
+                           params=(("branch", branch), ("perturb", 1e-9), ("u0", u0))))
+    assert row["status"] == "ok", row["reason"]
+    assert row["case_growth_rate_rel_error"] <= 0.02

@@ -1,0 +1,94 @@
+"""The command line: contracts of architecture.md, bad input, resume."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from vibench.cli import main
+
+KEYS = {"case", "scheme", "nodes", "dt", "steps", "status", "reason", "wall_time_s",
+        "compile_time_s", "energy_error", "energy_drift", "momentum_error",
+        "angular_momentum_error", "volume_error", "error_vs_reference"}
+
+
+def test_list_json_names_every_plugin_with_a_description(capsys):
+    assert main(["list", "--json"]) == 0
+    listing = json.loads(capsys.readouterr().out)
+    assert len(listing["schemes"]) >= 7 and {"stretch3", "free-rod-2d"} <= set(listing["cases"])
+    assert all(isinstance(d, str) and d for d in listing["schemes"].values())
+
+
+def test_run_json_has_the_contract_keys_and_nulls_what_does_not_apply(capsys):
+    code = main(["run", "--case", "stretch3", "--scheme", "symplectic-euler", "--steps", "50",
+                 "--json"])
+    row = json.loads(capsys.readouterr().out)
+    assert code == 0 and KEYS <= set(row)
+    assert row["status"] == "ok" and row["momentum_error"] is None
+    assert row["volume_error"] is None and row["case_x_star"] < 0
+
+
+@pytest.mark.parametrize("argv, allowed", [
+    (["--case", "no-such-case", "--scheme", "spacetime-vi"], "known cases: free-rod-2d"),
+    (["--case", "stretch3", "--scheme", "no-such"], "known schemes: diffrax-dopri5"),
+    (["--case", "free-rod-2d", "--scheme", "spacetime-vi", "--dt", "-1"], "> 0"),
+    (["--case", "free-rod-2d", "--scheme", "spacetime-vi", "--nodes", "1"], "3 <= nodes"),
+    (["--case", "free-rod-2d", "--scheme", "spacetime-vi", "--set", "not-a-pair"], "key=value"),
+    (["--case", "free-rod-2d", "--scheme", "spacetime-vi", "--set", "EA=-5"], "allowed: (0"),
+    (["--case", "free-rod-2d", "--scheme", "spacetime-vi", "--set", "nope=1"], "allowed: EA"),
+    (["--case", "free-rod-2d", "--scheme", "spacetime-vi", "--steps", "0"], ">= 1"),
+    (["--case", "free-rod-2d", "--scheme", "spacetime-vi", "--rtol", "1e-6"], "adaptive"),
+    (["--case", "free-rod-2d", "--scheme", "spacetime-vi", "--nodes", "x"], "invalid int"),
+])
+def test_bad_input_exits_2_and_says_what_is_allowed(argv, allowed, capsys):
+    assert main(["run", *argv]) == 2
+    assert allowed in capsys.readouterr().err
+
+
+def test_failing_run_is_data_with_exit_1(capsys):
+    # Heun is unstable for the rod's undamped stiff modes at this step
+    code = main(["run", "--case", "free-rod-2d", "--scheme", "diffrax-heun", "--nodes", "8",
+                 "--dt", "2e-3", "--steps", "4000", "--json"])
+    row = json.loads(capsys.readouterr().out)
+    assert code == 1 and row["status"] == "unstable" and row["reason"]
+    assert row["failed_step"] is not None and row["energy_error"] is None
+
+
+def test_report_on_a_directory_without_results_is_bad_input(tmp_path, capsys):
+    assert main(["report", str(tmp_path)]) == 2
+    assert "no stored results" in capsys.readouterr().err
+
+
+def _cells(out):
+    return {p.name: p.read_bytes() for p in (out / "cells").glob("*.json")}
+
+
+def test_interrupted_bench_resumes_without_recomputing_or_losing_cells(tmp_path):
+    out = tmp_path / "b"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    cmd = [sys.executable, "-m", "vibench", "bench", "--quick", "--out", str(out)]
+    proc = subprocess.Popen(cmd, env=env, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                            text=True)
+    seen = 0
+    for line in proc.stderr:  # wait for a few stored cells, then Ctrl-C
+        seen += line.startswith("[")
+        if seen >= 3:
+            break
+    proc.send_signal(signal.SIGINT)
+    proc.wait(timeout=120)
+    assert proc.returncode == 130
+    before = _cells(out)
+    assert len(before) >= 3
+    time.sleep(0.01)
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1200)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert f"{len(before)} stored" in done.stderr
+    after = _cells(out)
+    assert all(after[name] == data for name, data in before.items())  # none recomputed or lost
+    assert len(after) > len(before)
+    assert (out / "report.md").is_file() and (out / "report.html").is_file()
+    assert (out / "results.csv").is_file() and (out / "provenance.json").is_file()

@@ -1,0 +1,85 @@
+"""The public conformance suite: every registered scheme x every case it supports.
+
+A new scheme or case plug-in gets these checks for free: a well-formed row,
+no recompilation on a second call, observed temporal order against the
+declared one, and each declared conservation property as measured.
+"""
+
+import numpy as np
+import pytest
+
+from vibench import COLUMNS, _registry
+from vibench._compiled import TRACES
+from vibench._convergence import error_ladder
+from vibench._runner import Cell, make_case, run_cell
+
+EPS = np.finfo(float).eps
+SCHEMES = _registry.available("scheme")
+CASES = _registry.available("case")
+PAIRS = [(s, c) for s in SCHEMES for c in CASES if SCHEMES[s]().supports(make_case(c, None, {}))]
+
+#: known deviations, declared with their reason (as a conformance suite should)
+ORDER_EXCEPTIONS = {
+    "diffrax-dopri8": "above round-off the observed slope on the rod is 9-10: the error is "
+                      "pre-asymptotic (superconvergent on the nearly linear stiff modes) and "
+                      "the 8th-order regime lies below double precision; only the lower bound "
+                      "is asserted",
+}
+
+
+def _smoke(case):
+    setup = make_case(case, None, {}).convergence
+    nodes, params = setup.get("nodes"), tuple(sorted(setup.get("params", {}).items()))
+    return nodes, params
+
+
+@pytest.mark.parametrize("scheme, case", PAIRS)
+def test_runs_returns_a_well_formed_row_and_does_not_recompile(scheme, case):
+    nodes, params = _smoke(case)
+    first, hist = run_cell(Cell(case, scheme, nodes=nodes, dt=1e-3, steps=40, params=params))
+    assert list(first)[: len(COLUMNS)] == list(COLUMNS)
+    assert all(k in COLUMNS or k.startswith("case_") for k in first)
+    assert first["status"] == "ok", first["reason"]
+    assert first["wall_time_s"] > 0 and first["compile_time_s"] >= 0
+    assert first["temporal_order"] == SCHEMES[scheme].temporal_order
+    assert len(hist) >= 2 and "t" in hist
+    traces = dict(TRACES)
+    second, _ = run_cell(Cell(case, scheme, nodes=nodes, dt=5e-4, steps=80, params=params))
+    assert second["status"] == "ok" and second["compile_time_s"] == 0.0
+    assert dict(TRACES) == traces, "a second call with another dt and step count recompiled"
+
+
+ORDER_PAIRS = [(s, c) for s, c in PAIRS if CASES[c].convergence]
+
+
+@pytest.mark.parametrize("scheme, case", ORDER_PAIRS)
+def test_observed_temporal_order_matches_the_declared_order(scheme, case):
+    dts, errors, order = error_ladder(case, scheme)
+    declared = SCHEMES[scheme].temporal_order
+    assert np.isfinite(order), f"no rung in the window: errors {errors}"
+    if scheme in ORDER_EXCEPTIONS:
+        assert order >= declared - 0.3, ORDER_EXCEPTIONS[scheme]
+        pytest.xfail(f"observed {order:.2f} vs {declared}: {ORDER_EXCEPTIONS[scheme]}")
+    assert abs(order - declared) <= 0.3, f"observed order {order:.2f}, declared {declared}"
+
+
+MOMENTUM_PAIRS = [(s, c) for s, c in PAIRS if "momentum" in CASES[c].diagnostics]
+
+
+@pytest.mark.parametrize("scheme, case", MOMENTUM_PAIRS)
+def test_declared_conservation_properties_hold(scheme, case):
+    cls = SCHEMES[scheme]
+    steps = 2000
+    row, _ = run_cell(Cell(case, scheme, steps=steps, dt=1e-4))
+    assert row["status"] == "ok", row["reason"]
+    # exact momentum maps: round-off per step, accumulated over the steps
+    bound = 10 * EPS * steps
+    if "linear_momentum" in cls.conserves:
+        assert row["momentum_error"] <= bound
+    if "angular_momentum" in cls.conserves:
+        assert row["angular_momentum_error"] <= bound
+    if "energy_bounded" in cls.conserves:
+        # bounded, not drifting: ten times longer, the error stays within 2x
+        long, _ = run_cell(Cell(case, scheme, steps=10 * steps, dt=1e-4))
+        assert long["energy_error"] <= 2.0 * row["energy_error"]
+        assert abs(long["energy_drift"]) <= long["energy_oscillation"]

@@ -1,0 +1,61 @@
+"""Closed-form checks of the diagnostics (physics.md sec. 5)."""
+
+import numpy as np
+import pytest
+
+from vibench import _metrics as mt
+
+
+def test_relative_change_and_max():
+    err = mt.relative_change(np.array([2.0, 2.2, 1.9]))
+    np.testing.assert_allclose(err, [0.0, 0.1, -0.05])
+    assert mt.max_abs(err) == pytest.approx(0.1)
+
+
+def test_drift_of_a_line_is_slope_times_horizon_and_no_oscillation():
+    t = np.linspace(0.0, 4.0, 50)
+    err = 1e-3 + 2e-4 * t
+    assert mt.drift(t, err) == pytest.approx(8e-4)
+    assert mt.oscillation(t, err) == pytest.approx(0.0, abs=1e-15)
+
+
+def test_oscillation_of_a_sine_has_no_drift():
+    t = np.linspace(0.0, 20 * np.pi, 4001)
+    err = 1e-5 * np.sin(t)
+    assert abs(mt.drift(t, err)) < 1e-7
+    assert mt.oscillation(t, err) == pytest.approx(2e-5, rel=1e-3)
+
+
+def test_vector_error_and_momentum_scale():
+    values = np.array([[3.0, 4.0], [3.0, 4.0 + 1e-9], [3.0 - 1e-9, 4.0]])
+    np.testing.assert_allclose(mt.vector_error(values, 5.0), [0.0, 2e-10, 2e-10])
+    assert mt.momentum_scale(np.array([3.0, 4.0]), 10.0) == 5.0
+    assert mt.momentum_scale(np.array([1e-9, 0.0]), 10.0) == 10.0  # vanishing momentum
+
+
+def test_observed_order_recovers_slope_and_ignores_bad_points():
+    dts = np.array([0.1, 0.05, 0.025, 0.0125])
+    errs = 3.0 * dts**2
+    assert mt.observed_order(dts, errs) == pytest.approx(2.0)
+    assert mt.observed_order(np.append(dts, 1.0), np.append(errs, np.nan)) == pytest.approx(2.0)
+    assert np.isnan(mt.observed_order([0.1], [1e-3]))
+
+
+def test_prony_recovers_a_damped_oscillation_and_a_saddle():
+    t = np.linspace(0.0, 2.0, 801)
+    rates = mt.prony_rates(t, np.exp(0.7 * t) * np.cos(5.0 * t + 0.3))
+    np.testing.assert_allclose(sorted(rates.imag), [-5.0, 5.0], rtol=1e-8)
+    np.testing.assert_allclose(rates.real, [0.7, 0.7], rtol=1e-8)
+    saddle = mt.prony_rates(t, np.exp(3.0 * t) + 0.5 * np.exp(-2.0 * t))
+    assert saddle[0].real == pytest.approx(3.0, rel=1e-8)  # the dominant mode first
+
+
+def test_prony_drops_a_root_that_carries_no_amplitude():
+    t = np.linspace(0.0, 1.0, 1001)
+    rates = mt.prony_rates(t, np.exp(-1.5 * t), order=2)
+    assert rates[0].real == pytest.approx(-1.5, rel=1e-6)
+
+
+def test_prony_rejects_nonuniform_samples():
+    with pytest.raises(ValueError, match="uniform"):
+        mt.prony_rates(np.array([0.0, 1.0, 3.0, 4.0]), np.ones(4))

@@ -1,0 +1,125 @@
+"""Models: hand-structured pieces against automatic differentiation, closed forms,
+discrete invariants of the schemes on a harmonic oscillator (physics.md sec. 8)."""
+
+from typing import ClassVar
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from cases.free_rod_2d import FreeRod2D
+from cases.stretch3 import Stretch3
+from vibench import AbstractModel
+from vibench._stability import equilibrium, linearization
+from vibench.models import PlanarRod
+
+
+def _prm(case):
+    return {k: jnp.asarray(v) for k, v in case.model_params().items()}
+
+
+def test_rod_structured_overrides_match_automatic_differentiation():
+    case = FreeRod2D(nodes=6)
+    q, v = (jnp.asarray(a) for a in case.initial_state())
+    prm, model = _prm(case), case.model
+    generic = AbstractModel
+    np.testing.assert_allclose(model.mass_matrix(q, prm), generic.mass_matrix(model, q, prm))
+    np.testing.assert_allclose(model.momentum(q, v, prm), generic.momentum(model, q, v, prm))
+    np.testing.assert_allclose(model.acceleration(q, v, prm),
+                               generic.acceleration(model, q, v, prm), rtol=1e-12, atol=1e-9)
+    p = model.momentum(q, v, prm)
+    np.testing.assert_allclose(model.velocity(q, p, prm), generic.velocity(model, q, p, prm))
+
+
+def test_rod_initial_arc_has_the_requested_strains_and_nonzero_momenta():
+    case = FreeRod2D(nodes=9, curvature=2.0, stretch=0.05)
+    q, v = (jnp.asarray(a) for a in case.initial_state())
+    om, g1, g2 = case.model.strains(q, _prm(case))
+    np.testing.assert_allclose(om, 2.0)
+    np.testing.assert_allclose(g1, 1.05)
+    np.testing.assert_allclose(g2, 0.0, atol=1e-14)
+    maps = case.model.momentum_maps(q, case.model.momentum(q, v, _prm(case)), _prm(case))
+    assert np.linalg.norm(maps["linear"]) > 0.1 and abs(maps["angular"]) > 0.05
+
+
+def test_rod_energy_is_invariant_under_a_rigid_motion():
+    case = FreeRod2D(nodes=7)
+    q, _ = case.initial_state()
+    g = q.reshape(-1, 3).copy()
+    c, s = np.cos(0.7), np.sin(0.7)
+    moved = np.column_stack([g[:, 0] + 0.7, c * g[:, 1] - s * g[:, 2] + 3.0,
+                             s * g[:, 1] + c * g[:, 2] - 1.0]).reshape(-1)
+    prm = _prm(case)
+    assert case.model.potential(jnp.asarray(moved), prm) == pytest.approx(
+        float(case.model.potential(jnp.asarray(q), prm)), rel=1e-12)
+
+
+def test_rod_small_deflection_frequency_approaches_euler_bernoulli():
+    # free-free beam: omega_1 = 4.7300^2 sqrt(EI / rhoA) / L^2 = 22.373 (Thomson, App. D)
+    case = FreeRod2D(nodes=41, curvature=0.0, stretch=0.0, EA=1e6, GA=1e6, rhoI=1e-6)
+    q, _ = case.initial_state()
+    a = linearization(case.model, q, case.model_params())
+    omegas = np.sort(np.abs(np.linalg.eigvals(a).imag))
+    omegas = omegas[omegas > 1e-3]
+    assert omegas[0] == pytest.approx(22.373, rel=2e-3)
+
+
+def test_stretch3_equilibria_closed_form_matches_newton_on_the_ad_forces():
+    for u0 in (0.05, 0.1, 0.2):
+        case = Stretch3(u0=u0)
+        for root in case.model.equilibria(case.model_params()):
+            x, ok = equilibrium(case.model, [root + 1e-3], case.model_params())
+            assert ok and x[0] == pytest.approx(root, abs=1e-12)
+
+
+def test_stretch3_saddle_node_and_stability_of_the_branches():
+    past = Stretch3(u0=0.25)
+    assert past.model.equilibria(past.model_params()) == []
+    upper, lower = Stretch3(u0=0.1, branch=0), Stretch3(u0=0.1, branch=1)
+    lam_u, lam_l = upper.theory(), lower.theory()
+    assert lam_u.real > 0 and abs(lam_u.imag) > 0  # growing oscillation (Benjamin force)
+    assert lam_l.real > 0 and lam_l.imag == 0  # saddle
+    closed = Stretch3(u0=0.1, branch=0, xi=0.0)  # closed principle: a pure centre
+    assert abs(closed.theory().real) < 1e-9
+
+
+class Oscillator(AbstractModel):
+    """H = (p^2 + w^2 q^2) / 2 with w = 3."""
+
+    kind: ClassVar[str] = "lagrangian"
+
+    @property
+    def n_dof(self):
+        return 1
+
+    def lagrangian(self, q, v, prm):
+        return 0.5 * jnp.sum(v**2) - 0.5 * prm["w"] ** 2 * jnp.sum(q**2)
+
+
+@pytest.mark.parametrize("name", ["symplectic-euler", "spacetime-vi"])
+def test_variational_steps_keep_the_harmonic_oscillator_modified_energy(name):
+    # symplectic Euler keeps p^2 + w^2 q^2 - h w^2 q p exactly (physics.md sec. 8);
+    # Stoermer-Verlet keeps p^2 + w^2 (1 - h^2 w^2 / 4) q^2
+    from vibench import _registry
+
+    scheme, model, prm = _registry.scheme(name), Oscillator(), {"w": jnp.asarray(3.0)}
+    h = 0.1
+    step = jax.jit(scheme._step(model, prm, h))
+    state = (jnp.array([1.0]), jnp.array([0.5]))
+
+    def invariant(q, p):
+        q, p = float(q[0]), float(p[0])
+        if name == "symplectic-euler":
+            return p**2 + 9 * q**2 - h * 9 * q * p
+        return p**2 + 9 * (1 - h**2 * 9 / 4) * q**2
+
+    first = invariant(*state)
+    for _ in range(1000):
+        state, _, ok = step(state)
+    assert bool(ok)
+    assert invariant(*state) == pytest.approx(first, rel=1e-12)
+
+
+def test_planar_rod_requires_two_nodes():
+    assert PlanarRod(2).n_dof == 6

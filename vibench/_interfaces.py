@@ -1,0 +1,249 @@
+"""Interfaces of the three kinds of plug-in: models, cases and schemes.
+
+A *model* is the physics (a semi-discrete Lagrangian, non-conservative forces,
+energy and momentum maps); a *case* picks a model, its parameters, initial data
+and references; a *scheme* advances any model it declares it can run.  Schemes
+and cases are matched by declared capabilities, never by probing attributes.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+
+__all__ = [
+    "AbstractCase",
+    "AbstractModel",
+    "AbstractScheme",
+    "BadInput",
+    "Parameter",
+    "Trajectory",
+]
+
+
+class BadInput(ValueError):
+    """Input that enters at a boundary (CLI, case parameters) and is not allowed.
+
+    The message says what was wrong and what is allowed; the CLI turns it into
+    exit code 2.
+    """
+
+
+@dataclasses.dataclass(frozen=True)
+class Parameter:
+    """A case parameter: default value, meaning with units, and allowed range."""
+
+    default: float
+    doc: str
+    low: float = -np.inf
+    high: float = np.inf
+    low_inclusive: bool = True
+    integer: bool = False
+
+    def check(self, name: str, value: float) -> float:
+        ok_low = value >= self.low if self.low_inclusive else value > self.low
+        if not (np.isfinite(value) and ok_low and value <= self.high):
+            lo = "[" if self.low_inclusive else "("
+            raise BadInput(
+                f"parameter {name}={value!r} is out of range; allowed: "
+                f"{lo}{self.low:g}, {self.high:g}] ({self.doc})"
+            )
+        if self.integer and value != int(value):
+            raise BadInput(f"parameter {name}={value!r} must be an integer ({self.doc})")
+        return float(value)
+
+
+@dataclasses.dataclass
+class Trajectory:
+    """What a scheme returns: saved frames in (q, p) form plus run statistics.
+
+    ``p`` is the scheme's own momentum (the discrete Legendre transform for the
+    variational schemes, ``dL/dv`` for the ODE baselines), so momentum maps are
+    measured on what each scheme actually conserves or not.
+    """
+
+    t: np.ndarray  # (frames,)
+    q: np.ndarray  # (frames, n_dof)
+    p: np.ndarray  # (frames, n_dof)
+    status: str = "ok"  # ok | unstable | failed
+    reason: str | None = None
+    failed_step: int | None = None
+    wall_time_s: float = float("nan")
+    compile_time_s: float = float("nan")
+    repeats: int = 1
+    stats: dict[str, float] = dataclasses.field(default_factory=dict)
+
+
+class AbstractModel(abc.ABC):
+    """A mechanical system in generalized coordinates ``q`` (flat vector).
+
+    ``lagrangian(q, v, prm)`` is the semi-discrete (space-discretized)
+    Lagrangian; ``force(q, v, prm)`` the generalized non-conservative force
+    entering by Lagrange-d'Alembert (zero for closed systems).  ``prm`` is a
+    dict of scalars passed as traced arrays, so changing a parameter value does
+    not recompile.  Everything else (energy, momenta, accelerations) defaults to
+    automatic differentiation of these two; subclasses may override with
+    structured versions, which the tests compare with the defaults.
+    """
+
+    #: short name used in capability declarations
+    kind: ClassVar[str]
+    #: True when ``force`` is identically zero
+    closed: ClassVar[bool] = True
+    #: True when the model has linear and angular momentum maps (no supports)
+    free: ClassVar[bool] = False
+
+    @property
+    @abc.abstractmethod
+    def n_dof(self) -> int: ...
+
+    def static_key(self) -> tuple:
+        """What fixes the compiled shapes and code (parameters are traced, not here)."""
+        return (type(self).__name__, self.n_dof)
+
+    @abc.abstractmethod
+    def lagrangian(self, q, v, prm) -> Any: ...
+
+    def force(self, q, v, prm):
+        import jax.numpy as jnp
+
+        return jnp.zeros_like(q)
+
+    # --- derived quantities (automatic differentiation by default) -------
+    def momentum(self, q, v, prm):
+        import jax
+
+        return jax.grad(self.lagrangian, argnums=1)(q, v, prm)
+
+    def mass_matrix(self, q, prm):
+        import jax
+        import jax.numpy as jnp
+
+        return jax.hessian(self.lagrangian, argnums=1)(q, jnp.zeros_like(q), prm)
+
+    def velocity(self, q, p, prm):
+        """Inverse Legendre transform; exact for Lagrangians quadratic in v."""
+        import jax.numpy as jnp
+
+        b = self.momentum(q, jnp.zeros_like(q), prm)
+        return jnp.linalg.solve(self.mass_matrix(q, prm), p - b)
+
+    def acceleration(self, q, v, prm):
+        """Solve the Euler-Lagrange equations M(q) a = dL/dq - (d2L/dv dq) v + f."""
+        import jax
+        import jax.numpy as jnp
+
+        dldq = jax.grad(self.lagrangian, argnums=0)(q, v, prm)
+        mixed = jax.jvp(lambda qq: self.momentum(qq, v, prm), (q,), (v,))[1]
+        rhs = dldq - mixed + self.force(q, v, prm)
+        return jnp.linalg.solve(self.mass_matrix(q, prm), rhs)
+
+    def energy(self, q, v, prm):
+        import jax.numpy as jnp
+
+        return jnp.dot(self.momentum(q, v, prm), v) - self.lagrangian(q, v, prm)
+
+    def power(self, q, v, prm):
+        """Power of the non-conservative forces: dE/dt = force . v."""
+        import jax.numpy as jnp
+
+        return jnp.dot(self.force(q, v, prm), v)
+
+    def momentum_maps(self, q, p, prm) -> dict[str, Any]:
+        """Noether momenta (free models only): {'linear': (d,), 'angular': ()}."""
+        raise NotImplementedError(f"{type(self).__name__} has no momentum maps")
+
+    def momentum_scale(self, q, p, prm) -> dict[str, Any]:
+        """Scales that make momentum errors relative (same keys as momentum_maps)."""
+        raise NotImplementedError
+
+
+class AbstractCase(abc.ABC):
+    """A test problem: a model, its parameters, initial data and references.
+
+    Subclasses are final; parameters (with units and meaning) are declared in
+    ``parameters``; ``requires`` lists the scheme capabilities it needs.
+    """
+
+    name: ClassVar[str]
+    description: ClassVar[str]
+    parameters: ClassVar[Mapping[str, Parameter]] = {}
+    default_nodes: ClassVar[int]
+    min_nodes: ClassVar[int] = 2
+    max_nodes: ClassVar[int] = 4096
+    fixed_nodes: ClassVar[int | None] = None  # a case with a fixed node count
+    default_dt: ClassVar[float]
+    default_steps: ClassVar[int]
+    #: setup of the temporal-order measurement: nodes, t_final, params
+    convergence: ClassVar[dict] = {}
+    #: which diagnostics apply: subset of {'energy', 'energy_balance', 'momentum'}
+    diagnostics: ClassVar[frozenset[str]] = frozenset({"energy"})
+
+    def __init__(self, nodes: int | None = None, **params: float):
+        nodes = self.default_nodes if nodes is None else nodes
+        if self.fixed_nodes is not None and nodes != self.fixed_nodes:
+            raise BadInput(f"case {self.name} has exactly {self.fixed_nodes} nodes; got {nodes}")
+        if not (self.min_nodes <= nodes <= self.max_nodes):
+            raise BadInput(
+                f"case {self.name} needs {self.min_nodes} <= nodes <= {self.max_nodes}; got {nodes}"
+            )
+        unknown = sorted(set(params) - set(self.parameters))
+        if unknown:
+            allowed = ", ".join(sorted(self.parameters)) or "none"
+            raise BadInput(f"case {self.name} has no parameter {unknown[0]!r}; allowed: {allowed}")
+        self.nodes = int(nodes)
+        self.params = {k: p.check(k, float(params.get(k, p.default)))
+                       for k, p in self.parameters.items()}
+        self.model = self.make_model()
+
+    @abc.abstractmethod
+    def make_model(self) -> AbstractModel: ...
+
+    def model_params(self) -> dict[str, float]:
+        """The model's traced parameters (default: all case parameters)."""
+        return dict(self.params)
+
+    @abc.abstractmethod
+    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Initial (q, v) as float64 arrays."""
+
+    def evaluate(self, traj: Trajectory) -> dict[str, Any]:
+        """Case-specific columns (keys start with 'case_'); default none."""
+        return {}
+
+
+class AbstractScheme(abc.ABC):
+    """A time integrator for the models it declares.
+
+    Capabilities are class variables: ``temporal_order``, ``symplectic``,
+    ``implicit``, ``conserves`` (subset of {'linear_momentum',
+    'angular_momentum', 'energy_bounded'}), ``model_kinds``.
+    """
+
+    name: ClassVar[str]
+    description: ClassVar[str]
+    temporal_order: ClassVar[int]
+    symplectic: ClassVar[bool] = False
+    implicit: ClassVar[bool] = False
+    adaptive: ClassVar[bool] = False
+    conserves: ClassVar[frozenset[str]] = frozenset()
+    model_kinds: ClassVar[frozenset[str]]
+
+    def supports(self, case: AbstractCase) -> bool:
+        return case.model.kind in self.model_kinds
+
+    @abc.abstractmethod
+    def solve(
+        self,
+        case: AbstractCase,
+        dt: float,
+        steps: int,
+        frames: int = 201,
+        rtol: float | None = None,
+        atol: float | None = None,
+        repeats: int = 1,
+    ) -> Trajectory: ...

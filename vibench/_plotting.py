@@ -1,0 +1,320 @@
+"""Charts of the results table: each function takes a DataFrame and returns a Figure.
+
+Figures are built with :class:`matplotlib.figure.Figure` directly, not pyplot:
+no global figure registry, nothing for the caller to close, and no GUI backend
+is ever selected.  This module imports matplotlib, so only the report imports it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+from matplotlib.ticker import LogFormatter
+
+from vibench._results import atomic_write_bytes
+
+# Fixed per-scheme styles so a scheme looks the same in every chart of every report.
+SCHEME_COLORS: dict[str, str] = {
+    "spacetime-vi": "#1f77b4",
+    "symplectic-euler": "#2ca02c",
+    "diffrax-heun": "#ff7f0e",
+    "diffrax-tsit5": "#d62728",
+    "diffrax-dopri5": "#9467bd",
+    "diffrax-dopri8": "#8c564b",
+    "diffrax-kvaerno5": "#e377c2",
+}
+SCHEME_MARKERS: dict[str, str] = {
+    "spacetime-vi": "o",
+    "symplectic-euler": "s",
+    "diffrax-heun": "^",
+    "diffrax-tsit5": "v",
+    "diffrax-dopri5": "D",
+    "diffrax-dopri8": "P",
+    "diffrax-kvaerno5": "X",
+}
+_EXTRA_COLORS = ("#17becf", "#bcbd22", "#7f7f7f", "#393b79", "#637939", "#8c6d31", "#843c39")
+_EXTRA_MARKERS = ("<", ">", "p", "h", "*", "d", "8")
+_FLOOR = 1e-17  # below double rounding of a relative error; stands in for exact zeros on log axes
+
+
+def _base(label: str) -> str:
+    # Labels may carry a suffix such as "spacetime-vi (dt=0.01)"; style by the scheme name.
+    return str(label).split(" ")[0]
+
+
+def _stable_index(name: str, n: int) -> int:
+    # A hash, not order of appearance: an unknown scheme keeps its colour across charts.
+    return int(hashlib.sha256(name.encode()).hexdigest(), 16) % n
+
+
+def scheme_color(label: str) -> str:
+    name = _base(label)
+    return SCHEME_COLORS.get(name) or _EXTRA_COLORS[_stable_index(name, len(_EXTRA_COLORS))]
+
+
+def scheme_marker(label: str) -> str:
+    name = _base(label)
+    return SCHEME_MARKERS.get(name) or _EXTRA_MARKERS[_stable_index(name, len(_EXTRA_MARKERS))]
+
+
+# --- helpers ------------------------------------------------------------------------
+
+
+def _num(df: pd.DataFrame, col: str) -> pd.Series:
+    """Column as floats; a missing column reads as all-NaN."""
+    if col not in df.columns:
+        return pd.Series(np.nan, index=df.index, dtype=float)
+    return pd.to_numeric(df[col], errors="coerce").astype(float)
+
+
+def _positive(*series: pd.Series) -> pd.Series:
+    mask = pd.Series(True, index=series[0].index)
+    for s in series:
+        mask &= np.isfinite(s) & (s > 0)
+    return mask
+
+
+def _is_ok(df: pd.DataFrame) -> pd.Series:
+    if "status" not in df.columns:
+        return pd.Series(False, index=df.index)
+    return df["status"].astype(object).eq("ok")
+
+
+def _schemes(df: pd.DataFrame) -> list[str]:
+    if "scheme" not in df.columns:
+        return []
+    return sorted(str(s) for s in df["scheme"].dropna().unique())
+
+
+def _new_figure(ncols: int = 1, width: float = 7.0, height: float = 4.2):
+    fig = Figure(figsize=(width, height), layout="constrained")
+    axes = fig.subplots(1, ncols, squeeze=False)[0]
+    return fig, list(axes)
+
+
+def _legend(ax) -> None:
+    # Outside the axes on the right, so the legend never hides data points.
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+
+
+def _note(ax, text: str) -> None:
+    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", color="0.4")
+
+
+def _blank(ax, text: str) -> None:
+    # An empty panel keeps its place (so panels line up) but shows no meaningless ticks.
+    _note(ax, text)
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def _finish(fig: Figure, axes, title: str | None) -> Figure:
+    for ax in axes:
+        ax.grid(True, which="major", alpha=0.3)
+        # On a log axis spanning about one decade the default minor labels ("3x10^-2")
+        # collide; plain short numbers in a smaller font do not.
+        for axis, scale in ((ax.xaxis, ax.get_xscale()), (ax.yaxis, ax.get_yscale())):
+            if scale == "log":
+                axis.set_minor_formatter(LogFormatter(labelOnlyBase=False))
+                axis.set_tick_params(which="minor", labelsize="x-small")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def ls_slope(dts, errors) -> float:
+    """Least-squares slope of log(error) against log(dt): the observed order."""
+    dts, errors = np.asarray(dts, float), np.asarray(errors, float)
+    keep = np.isfinite(dts) & np.isfinite(errors) & (dts > 0) & (errors > 0)
+    if keep.sum() < 2 or np.unique(dts[keep]).size < 2:
+        return float("nan")
+    try:
+        from vibench._metrics import observed_order
+    except ImportError:  # the metrics module is optional here; the fit is one line
+        return float(np.polyfit(np.log(dts[keep]), np.log(errors[keep]), 1)[0])
+    return float(observed_order(dts[keep], errors[keep]))
+
+
+# --- charts -----------------------------------------------------------------------------
+
+
+def work_precision(df: pd.DataFrame, title: str | None = None) -> Figure:
+    """Error against wall time per scheme; one line per scheme, failures noted in the legend."""
+    fig, (ax,) = _new_figure()
+    wall, err, dt = _num(df, "wall_time_s"), _num(df, "error_vs_reference"), _num(df, "dt")
+    good = _is_ok(df) & _positive(wall, err)
+    drew_failed = False
+    for scheme in _schemes(df):
+        mine = df["scheme"].astype(object).eq(scheme)
+        order = np.argsort(dt[mine & good].to_numpy(), kind="stable")
+        x, y = wall[mine & good].to_numpy()[order], err[mine & good].to_numpy()[order]
+        bad = mine & ~_is_ok(df)
+        label = scheme + (f" ({int(bad.sum())} unstable/failed)" if bad.any() else "")
+        style = dict(color=scheme_color(scheme), marker=scheme_marker(scheme))
+        ax.plot(x, y, label=label, **style)
+        # Failed cells have no error, so mark their wall time as hollow markers on the top edge.
+        xb = wall[bad & _positive(wall)].to_numpy()
+        if xb.size:
+            ax.scatter(xb, np.full(xb.size, 0.97), transform=ax.get_xaxis_transform(),
+                       facecolors="none", edgecolors=style["color"], marker=style["marker"])
+            drew_failed = True
+    if drew_failed:
+        ax.scatter([], [], facecolors="none", edgecolors="0.3", label="hollow, top: not ok")
+    if not good.any():
+        _note(ax, "no successful runs with an error and a time")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("wall time [s] (compile excluded)")
+    ax.set_ylabel("max error vs reference")
+    _legend(ax)
+    return _finish(fig, [ax], title)
+
+
+def _history_panel(ax, hist: pd.DataFrame, column: str, ylabel: str) -> None:
+    values = _num(hist, column)
+    if not np.isfinite(values).any():
+        _blank(ax, "not applicable")
+        ax.set_ylabel(ylabel)
+        return
+    t = _num(hist, "t")
+    for scheme in _schemes(hist):
+        mine = hist["scheme"].astype(object).eq(scheme) & np.isfinite(values)
+        order = np.argsort(t[mine].to_numpy(), kind="stable")
+        y = np.maximum(np.abs(values[mine].to_numpy()[order]), _FLOOR)
+        ax.plot(t[mine].to_numpy()[order], y, color=scheme_color(scheme), lw=1.2, label=scheme)
+    ax.set_yscale("log")
+    ax.set_xlabel("t")
+    ax.set_ylabel(ylabel)
+
+
+_HISTORY_LABELS = {
+    "energy_error": "|E(t) - E(0)| / |E(0)|",
+    "energy_balance_error": "|E(t) - E(0) - ∫P dt| / energy scale",
+}
+
+
+def energy_history(hist: pd.DataFrame, title: str | None = None,
+                   column: str = "energy_error") -> Figure:
+    """|relative energy error| against time per scheme (zeros clipped to 1e-17)."""
+    fig, (ax,) = _new_figure()
+    _history_panel(ax, hist, column, _HISTORY_LABELS.get(column, f"|{column}|"))
+    _legend(ax)
+    return _finish(fig, [ax], title)
+
+
+def momentum_history(hist: pd.DataFrame, title: str | None = None) -> Figure:
+    """Linear and angular momentum errors against time, side by side."""
+    fig, axes = _new_figure(ncols=2, width=9.0, height=3.8)
+    _history_panel(axes[0], hist, "momentum_error", "linear momentum error")
+    _history_panel(axes[1], hist, "angular_momentum_error", "angular momentum error")
+    axes[0].set_title("linear", fontsize="medium")
+    axes[1].set_title("angular", fontsize="medium")
+    _legend(axes[1] if axes[1].lines else axes[0])
+    return _finish(fig, axes, title)
+
+
+def _declared_line(ax, dt: np.ndarray, err: np.ndarray, order: float, color: str) -> None:
+    # Anchored at the finest step, where the asymptotic regime is most likely reached, and
+    # shifted below the data so that a scheme exactly at its order does not hide the line.
+    i = int(np.argmin(dt))
+    grid = np.array([dt.min(), dt.max()])
+    ref = 0.3 * err[i] * (grid / dt[i]) ** order
+    ax.plot(grid, ref, ls="--", lw=1, color=color, label="_declared")
+
+
+def convergence_points(df: pd.DataFrame) -> pd.DataFrame:
+    """Rows that enter an order fit: ok, fixed step, positive finite dt and error; by dt."""
+    pts = pd.DataFrame({
+        "scheme": df["scheme"].astype(str) if "scheme" in df.columns else "?",
+        "dt": _num(df, "dt"),
+        "error_vs_reference": _num(df, "error_vs_reference"),
+        "temporal_order": _num(df, "temporal_order"),
+    }, index=df.index)
+    # An adaptive run's error is set by its tolerance, not by its initial step.
+    fixed = ~np.isfinite(_num(df, "rtol"))
+    good = _is_ok(df) & _positive(pts["dt"], pts["error_vs_reference"]) & fixed
+    return pts[good].sort_values(["scheme", "dt"], kind="stable")
+
+
+def order_chart(df: pd.DataFrame, title: str | None = None) -> Figure:
+    """Error against time step per scheme, with dashed lines of the declared order."""
+    fig, (ax,) = _new_figure()
+    pts = convergence_points(df)
+    drew_declared = False
+    for scheme, g in pts.groupby("scheme", sort=True):
+        x, y = g["dt"].to_numpy(), g["error_vs_reference"].to_numpy()
+        color = scheme_color(scheme)
+        ax.plot(x, y, marker=scheme_marker(scheme), color=color,
+                label=f"{scheme}: slope {ls_slope(x, y):.2f}")
+        p = g["temporal_order"].dropna()
+        if len(p) and np.unique(x).size >= 2:
+            _declared_line(ax, x, y, float(p.iloc[0]), color)
+            drew_declared = True
+    if drew_declared:
+        ax.plot([], [], ls="--", lw=1, color="0.3", label="declared order")
+    if pts.empty:
+        _note(ax, "no successful fixed-step runs")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("time step dt")
+    ax.set_ylabel("max error vs reference")
+    _legend(ax)
+    return _finish(fig, [ax], title)
+
+
+_BRANCH_STYLES = (("k", "-"), ("0.45", "--"), ("#8c6d31", "-."), ("#393b79", ":"))
+
+
+def _equilibria(df: pd.DataFrame) -> pd.DataFrame:
+    """One row per (branch, u0): the theory columns are repeated on every scheme's row."""
+    branch = df["case_branch"].astype(str) if "case_branch" in df else "equilibrium"
+    eq = pd.DataFrame({
+        "branch": branch,
+        "u0": _num(df, "case_u0"),
+        "x_star": _num(df, "case_x_star"),
+        "rate": _num(df, "case_growth_rate_theory"),
+    }, index=df.index)
+    eq = eq[np.isfinite(eq["u0"])].drop_duplicates(["branch", "u0"])
+    return eq.sort_values(["branch", "u0"])
+
+
+def equilibria_chart(df: pd.DataFrame, title: str | None = None) -> Figure:
+    """Equilibria x* against flow speed u0 per branch (filled: stable), and growth rates."""
+    fig, (ax_x, ax_g) = _new_figure(ncols=2, width=10.0, height=4.0)
+    eq = _equilibria(df)
+    for k, (branch, sub) in enumerate(eq.groupby("branch", sort=False)):
+        color, ls = _BRANCH_STYLES[k % len(_BRANCH_STYLES)]
+        ax_x.plot(sub["u0"], sub["x_star"], color=color, ls=ls, lw=1, label=f"branch {branch}")
+        ax_g.plot(sub["u0"], sub["rate"], color=color, ls=ls, lw=1, label=f"theory, {branch}")
+        stable = (sub["rate"] < 0).to_numpy()
+        ax_x.scatter(sub["u0"][stable], sub["x_star"][stable], color=color, zorder=3)
+        ax_x.scatter(sub["u0"][~stable], sub["x_star"][~stable], facecolors="white",
+                     edgecolors=color, zorder=3)
+    measured = _num(df, "case_growth_rate_measured")
+    for scheme in _schemes(df):
+        mine = df["scheme"].astype(object).eq(scheme) & np.isfinite(measured)
+        if mine.any():
+            ax_g.scatter(_num(df, "case_u0")[mine], measured[mine], s=14, zorder=3,
+                         color=scheme_color(scheme), marker=scheme_marker(scheme), label=scheme)
+    if eq.empty:
+        _note(ax_x, "no equilibria")
+    ax_g.axhline(0.0, color="0.6", lw=0.8)
+    ax_x.set(xlabel="flow speed u0", ylabel="equilibrium x*")
+    ax_x.set_title("filled: stable, hollow: unstable", fontsize="medium")
+    ax_g.set(xlabel="flow speed u0", ylabel="growth rate (Re of leading eigenvalue)")
+    _legend(ax_x)
+    _legend(ax_g)
+    return _finish(fig, [ax_x, ax_g], title)
+
+
+def save_png(fig: Figure, path: str | os.PathLike, dpi: int = 90) -> None:
+    """Write the figure as a small PNG, atomically."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    atomic_write_bytes(path, buf.getvalue())

@@ -1,0 +1,51 @@
+"""The one documented column schema of the results table.
+
+Every row the runner produces has exactly these core columns (in this order),
+followed by case-specific columns (prefixed ``case_``) that a case adds for its
+own references.  A metric that does not apply to a cell is ``None`` (NaN in the
+DataFrame), never 0.
+"""
+
+from __future__ import annotations
+
+COLUMNS: dict[str, str] = {
+    "cell_id": "hash of the cell's full configuration (resume key)",
+    "study": "which study of the bench the cell belongs to (free text, e.g. 'long')",
+    "case": "case name (registry key)",
+    "scheme": "scheme name (registry key)",
+    "nodes": "number of spatial nodes",
+    "dt": "time step (initial step for adaptive runs)",
+    "steps": "number of time steps requested",
+    "t_final": "final time = dt * steps",
+    "rtol": "relative tolerance of an adaptive run (None: fixed step)",
+    "atol": "absolute tolerance of an adaptive run (None: fixed step)",
+    "params": "case parameters as a JSON object (defaults merged with --set)",
+    "status": "ok | unstable | failed",
+    "reason": "why a run is not ok (None when ok)",
+    "failed_step": "first step at which the state was not finite (None when ok)",
+    "wall_time_s": "run time without compilation (minimum over repeats)",
+    "compile_time_s": "tracing + compilation time of the first call",
+    "repeats": "number of timed runs behind wall_time_s",
+    "energy_error": "max_t |E(t) - E(0)| / |E(0)| (closed systems)",
+    "energy_drift": "slope of a least-squares line through the relative energy error, times horizon",
+    "energy_oscillation": "spread of the relative energy error left after removing the drift",
+    "energy_balance_error": "max_t |E(t) - E(0) - int P dt| / energy scale (open systems)",
+    "momentum_error": "max_t |P(t) - P(0)| / scale, linear momentum (free systems)",
+    "angular_momentum_error": "max_t |J(t) - J(0)| / scale, angular momentum (free systems)",
+    "volume_error": "volume / constraint residual (fluid models with a volume constraint)",
+    "error_vs_reference": "max-norm error of the final configuration against a reference run",
+    "newton_iterations": "mean Newton iterations per step (implicit schemes)",
+    "num_steps": "steps actually taken (adaptive runs may differ from 'steps')",
+    "rhs_evals": "right-hand-side (or residual) evaluations, where the scheme counts them",
+    "temporal_order": "declared temporal order of the scheme",
+    "symplectic": "declared: is the scheme symplectic",
+}
+
+HISTORY_COLUMNS: dict[str, str] = {
+    "t": "time",
+    "energy_error": "(E(t) - E(0)) / |E(0)|, signed",
+    "energy_balance_error": "(E(t) - E(0) - int P dt) / energy scale, signed",
+    "momentum_error": "|P(t) - P(0)| / scale",
+    "angular_momentum_error": "|J(t) - J(0)| / scale",
+    "volume_error": "volume / constraint residual",
+}

@@ -1,0 +1,166 @@
+"""Command line: ``vibench list | run | bench | report``.
+
+Exit codes: 0 success, 1 a run failed (or diverged), 2 bad input (the message
+says what was wrong and what is allowed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from vibench._interfaces import BadInput
+
+DEFAULT_OUT = Path("reports") / "bench"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse's own errors are bad input too: exit 2
+        self.print_usage(sys.stderr)
+        raise BadInput(message)
+
+
+def _parse_sets(pairs: list[str]) -> dict[str, float]:
+    out = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise BadInput(f"--set expects key=value (a case parameter and a number); got {pair!r}")
+        try:
+            out[key.strip()] = float(value)
+        except ValueError:
+            raise BadInput(f"--set {key}: value must be a number; got {value!r}") from None
+    return out
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="vibench", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    lst = sub.add_parser("list", help="registered schemes and cases")
+    lst.add_argument("--json", action="store_true")
+    run = sub.add_parser("run", help="run one cell")
+    run.add_argument("--case", required=True)
+    run.add_argument("--scheme", required=True)
+    run.add_argument("--nodes", type=int)
+    run.add_argument("--dt", type=float)
+    horizon = run.add_mutually_exclusive_group()
+    horizon.add_argument("--steps", type=int)
+    horizon.add_argument("--t-final", type=float)
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    run.add_argument("--rtol", type=float, help="adaptive run (diffrax baselines)")
+    run.add_argument("--atol", type=float, help="adaptive run (diffrax baselines)")
+    run.add_argument("--reference", action="store_true",
+                     help="also compute error_vs_reference (Dopri8, rtol=atol=1e-12)")
+    run.add_argument("--repeats", type=int, default=1, help="timed runs (minimum reported)")
+    run.add_argument("--json", action="store_true")
+    run.add_argument("--out", type=Path, help="also store the cell in this results directory")
+    bench = sub.add_parser("bench", help="the default grid: table and report")
+    bench.add_argument("--quick", action="store_true", help="a small grid (smoke test)")
+    bench.add_argument("--out", type=Path, default=None)
+    rep = sub.add_parser("report", help="rebuild the report from stored results")
+    rep.add_argument("dir", type=Path)
+    return p
+
+
+def cmd_list(args) -> int:
+    from vibench import _registry
+
+    rows = {kind + "s": {n: c.description for n, c in _registry.available(kind).items()}
+            for kind in ("scheme", "case")}
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        for kind, entries in rows.items():
+            print(f"{kind}:")
+            for name, desc in entries.items():
+                print(f"  {name:20s} {desc}")
+    return 0
+
+
+def _cell_from_args(args):
+    from vibench._runner import Cell, check_step, make_case
+
+    if args.repeats < 1:
+        raise BadInput(f"--repeats must be >= 1; got {args.repeats}")
+    for name in ("rtol", "atol"):
+        val = getattr(args, name)
+        if val is not None and not (math.isfinite(val) and val > 0):
+            raise BadInput(f"--{name} must be a number > 0; got {val!r}")
+    params = _parse_sets(args.set)
+    case = make_case(args.case, args.nodes, params)  # validates case, nodes, parameters
+    from vibench import _registry
+
+    scheme = _registry.scheme(args.scheme)
+    if (args.rtol or args.atol) and not scheme.adaptive:
+        raise BadInput(f"scheme {scheme.name} has no adaptive mode; drop --rtol/--atol "
+                       "(adaptive: the diffrax-* schemes)")
+    dt = case.default_dt if args.dt is None else args.dt
+    check_step(dt, args.steps)
+    steps = args.steps
+    if args.t_final is not None:
+        if not (math.isfinite(args.t_final) and args.t_final > 0):
+            raise BadInput(f"--t-final must be a number > 0; got {args.t_final!r}")
+        steps = max(1, round(args.t_final / dt))
+    return Cell(case.name, scheme.name, nodes=case.nodes, dt=dt, steps=steps,
+                params=tuple(sorted(params.items())), rtol=args.rtol, atol=args.atol,
+                reference=args.reference, repeats=args.repeats)
+
+
+def cmd_run(args) -> int:
+    from vibench._runner import run_cell
+
+    cell = _cell_from_args(args)
+    row, history = run_cell(cell)
+    if args.out is not None:
+        from vibench._results import ResultStore, cell_id
+
+        row["cell_id"] = cell_id(cell.config())
+        ResultStore(args.out).add(row, history)
+    if args.json:
+        print(json.dumps(row, default=str))
+    else:
+        for key, value in row.items():
+            if value is not None:
+                print(f"{key:28s} {value}")
+    return 0 if row["status"] == "ok" else 1
+
+
+def cmd_bench(args) -> int:
+    from vibench._sweep import sweep
+
+    out = args.out or (DEFAULT_OUT.with_name("quick") if args.quick else DEFAULT_OUT)
+    return sweep(out, quick=args.quick)
+
+
+def cmd_report(args) -> int:
+    from vibench._report import write_report
+
+    if not (args.dir / "cells").is_dir():
+        raise BadInput(f"{args.dir} holds no stored results (expected {args.dir / 'cells'}/)")
+    paths = write_report(args.dir)
+    for p in paths.values():
+        print(p)
+    return 0
+
+
+COMMANDS = {"list": cmd_list, "run": cmd_run, "bench": cmd_bench, "report": cmd_report}
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = _parser().parse_args(argv)
+        return COMMANDS[args.command](args)
+    except BadInput as err:
+        print(f"vibench: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("vibench: interrupted; stored cells are kept, run again to resume",
+              file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

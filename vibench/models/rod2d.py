@@ -1,0 +1,104 @@
+"""Planar geometrically exact (Cosserat / Simo-Reissner) rod on SE(2).
+
+Nodes ``s_0 .. s_{N-1}`` with spacing ``h = L / (N - 1)``; node ``i`` carries
+``(theta_i, x_i, y_i)``: the rotation ``Lambda_i = R(theta_i)`` about ``E3`` and
+the position ``r_i``.  Spatial strains of segment ``i`` (physics.md sec. 3,
+planar restriction):
+
+    Omega_i = (theta_i+1 - theta_i) / h
+    Gamma_i = R(theta_i+1/2)^T (r_i+1 - r_i) / h,   theta_i+1/2 = (theta_i + theta_i+1)/2
+
+The rotation at the segment's geodesic midpoint (rather than the seed's
+``Lambda_i``) makes the strains centred, so the spatial discretization is
+second order.  Both are invariant under a global SE(2) motion, which gives
+the linear and angular momentum maps below.  Mass and rotary inertia are
+lumped at the nodes (half weight at the ends).
+
+Semi-discrete Lagrangian (no fluid):
+
+    L = sum_i w_i h [ 1/2 rhoA |r_dot_i|^2 + 1/2 rhoI theta_dot_i^2 ]
+      - sum_i h/2 [ EI Omega_i^2 + EA (Gamma_i,1 - 1)^2 + GA Gamma_i,2^2 ]
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import jax
+import jax.numpy as jnp
+
+from vibench._interfaces import AbstractModel
+
+
+class PlanarRod(AbstractModel):
+    kind: ClassVar[str] = "lagrangian"
+    closed: ClassVar[bool] = True
+    free: ClassVar[bool] = True
+
+    def __init__(self, nodes: int):
+        self.nodes = int(nodes)
+
+    @property
+    def n_dof(self) -> int:
+        return 3 * self.nodes
+
+    # --- geometry ---------------------------------------------------------
+    def h(self, prm):
+        return prm["length"] / (self.nodes - 1)
+
+    def weights(self):
+        return jnp.ones(self.nodes).at[0].set(0.5).at[-1].set(0.5)
+
+    def strains(self, q, prm):
+        g = q.reshape(self.nodes, 3)
+        th, r = g[:, 0], g[:, 1:]
+        h = self.h(prm)
+        mid = 0.5 * (th[1:] + th[:-1])
+        d = r[1:] - r[:-1]
+        c, s = jnp.cos(mid), jnp.sin(mid)
+        gamma1 = (c * d[:, 0] + s * d[:, 1]) / h
+        gamma2 = (-s * d[:, 0] + c * d[:, 1]) / h
+        return (th[1:] - th[:-1]) / h, gamma1, gamma2
+
+    # --- Lagrangian pieces -------------------------------------------------
+    def mass_diagonal(self, prm):
+        w = self.weights() * self.h(prm)
+        per_node = jnp.stack([prm["rhoI"] * w, prm["rhoA"] * w, prm["rhoA"] * w], axis=1)
+        return per_node.reshape(-1)
+
+    def potential(self, q, prm):
+        om, g1, g2 = self.strains(q, prm)
+        dens = prm["EI"] * om**2 + prm["EA"] * (g1 - 1.0) ** 2 + prm["GA"] * g2**2
+        return 0.5 * self.h(prm) * jnp.sum(dens)
+
+    def kinetic(self, v, prm):
+        return 0.5 * jnp.sum(self.mass_diagonal(prm) * v**2)
+
+    def lagrangian(self, q, v, prm):
+        return self.kinetic(v, prm) - self.potential(q, prm)
+
+    # --- structured overrides (tests compare them with the AD defaults) ---
+    def mass_matrix(self, q, prm):
+        return jnp.diag(self.mass_diagonal(prm))
+
+    def momentum(self, q, v, prm):
+        return self.mass_diagonal(prm) * v
+
+    def velocity(self, q, p, prm):
+        return p / self.mass_diagonal(prm)
+
+    def acceleration(self, q, v, prm):
+        return -jax.grad(self.potential)(q, prm) / self.mass_diagonal(prm)
+
+    # --- Noether momenta of the SE(2) symmetry ----------------------------
+    def momentum_maps(self, q, p, prm):
+        g, m = q.reshape(self.nodes, 3), p.reshape(self.nodes, 3)
+        linear = jnp.sum(m[:, 1:], axis=0)
+        angular = jnp.sum(g[:, 1] * m[:, 2] - g[:, 2] * m[:, 1] + m[:, 0])
+        return {"linear": linear, "angular": angular}
+
+    def momentum_scale(self, q, p, prm):
+        g, m = q.reshape(self.nodes, 3), p.reshape(self.nodes, 3)
+        lin = jnp.sum(jnp.linalg.norm(m[:, 1:], axis=1))
+        ang = jnp.sum(jnp.abs(g[:, 1] * m[:, 2] - g[:, 2] * m[:, 1]) + jnp.abs(m[:, 0]))
+        return {"linear": lin, "angular": ang}
