@@ -47,8 +47,8 @@ class DiffraxScheme(AbstractScheme):
             controller = diffrax.ConstantStepSize()
 
         def run(prm, q0, v0, dt, steps):
-            t1 = dt * steps
-            ts = t1 * jnp.arange(frames) / (frames - 1)
+            t1 = dt * steps.astype(dt.dtype)
+            ts = jnp.linspace(0.0, t1, frames)
             sol = diffrax.diffeqsolve(
                 term, solver, t0=0.0, t1=t1, dt0=dt, y0=(q0, v0), args=prm,
                 saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,

@@ -17,7 +17,8 @@ from schemes._diffrax_base import DiffraxScheme
 @final
 class DiffraxHeun(DiffraxScheme):
     name: ClassVar[str] = "diffrax-heun"
-    description: ClassVar[str] = "diffrax Heun (explicit trapezoid RK, 2nd order), fixed or adaptive"
+    description: ClassVar[str] = (
+        "diffrax Heun (explicit trapezoid RK, 2nd order), fixed or adaptive")
     temporal_order: ClassVar[int] = 2
     stages: ClassVar[int] = 2
 
@@ -61,7 +62,8 @@ class DiffraxDopri8(DiffraxScheme):
 @final
 class DiffraxKvaerno5(DiffraxScheme):
     name: ClassVar[str] = "diffrax-kvaerno5"
-    description: ClassVar[str] = "diffrax Kvaerno 5(4) implicit ESDIRK (L-stable), fixed or adaptive"
+    description: ClassVar[str] = (
+        "diffrax Kvaerno 5(4) implicit ESDIRK (L-stable), fixed or adaptive")
     temporal_order: ClassVar[int] = 5
     implicit: ClassVar[bool] = True
     stages: ClassVar[int] = 7

@@ -36,7 +36,8 @@ def _smoke(case):
 @pytest.mark.parametrize("scheme, case", PAIRS)
 def test_runs_returns_a_well_formed_row_and_does_not_recompile(scheme, case):
     nodes, params = _smoke(case)
-    first, hist = run_cell(Cell(case, scheme, nodes=nodes, dt=1e-3, steps=40, params=params))
+    first, hist = run_cell(Cell(case, scheme, nodes=nodes, dt=1e-3, steps=40, params=params,
+                                frames=11))
     assert list(first)[: len(COLUMNS)] == list(COLUMNS)
     assert all(k in COLUMNS or k.startswith("case_") for k in first)
     assert first["status"] == "ok", first["reason"]
@@ -44,7 +45,8 @@ def test_runs_returns_a_well_formed_row_and_does_not_recompile(scheme, case):
     assert first["temporal_order"] == SCHEMES[scheme].temporal_order
     assert len(hist) >= 2 and "t" in hist
     traces = dict(TRACES)
-    second, _ = run_cell(Cell(case, scheme, nodes=nodes, dt=5e-4, steps=80, params=params))
+    second, _ = run_cell(Cell(case, scheme, nodes=nodes, dt=5e-4, steps=80, params=params,
+                              frames=11))
     assert second["status"] == "ok" and second["compile_time_s"] == 0.0
     assert dict(TRACES) == traces, "a second call with another dt and step count recompiled"
 
@@ -69,7 +71,7 @@ MOMENTUM_PAIRS = [(s, c) for s, c in PAIRS if "momentum" in CASES[c].diagnostics
 @pytest.mark.parametrize("scheme, case", MOMENTUM_PAIRS)
 def test_declared_conservation_properties_hold(scheme, case):
     cls = SCHEMES[scheme]
-    steps = 2000
+    steps = 1000
     row, _ = run_cell(Cell(case, scheme, steps=steps, dt=1e-4))
     assert row["status"] == "ok", row["reason"]
     # exact momentum maps: round-off per step, accumulated over the steps

@@ -19,11 +19,13 @@ def test_drift_of_a_line_is_slope_times_horizon_and_no_oscillation():
     assert mt.oscillation(t, err) == pytest.approx(0.0, abs=1e-15)
 
 
-def test_oscillation_of_a_sine_has_no_drift():
+def test_drift_and_oscillation_of_a_sine():
+    # least-squares line through A sin(t) on [0, T = 2 pi n]: slope -12 A / T^2
     t = np.linspace(0.0, 20 * np.pi, 4001)
     err = 1e-5 * np.sin(t)
-    assert abs(mt.drift(t, err)) < 1e-7
-    assert mt.oscillation(t, err) == pytest.approx(2e-5, rel=1e-3)
+    assert mt.drift(t, err) == pytest.approx(-12e-5 / t[-1], rel=1e-3)
+    # the spread is the sine's 2 A plus at most the removed line's rise
+    assert 2e-5 <= mt.oscillation(t, err) <= 2e-5 + abs(mt.drift(t, err))
 
 
 def test_vector_error_and_momentum_scale():

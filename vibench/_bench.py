@@ -16,6 +16,10 @@ from __future__ import annotations
 
 from vibench._runner import Cell
 
+#: the implicit baseline costs ~15 ms per step on the 32-node rod (dense Newton
+#: on 192 unknowns, five stages): its fixed-step runs stop at 2000 steps
+EXPENSIVE = {"diffrax-kvaerno5": 2000}
+
 SCHEMES = ("spacetime-vi", "symplectic-euler", "diffrax-heun", "diffrax-tsit5",
            "diffrax-dopri5", "diffrax-dopri8", "diffrax-kvaerno5")
 DIFFRAX = tuple(s for s in SCHEMES if s.startswith("diffrax-"))
@@ -27,19 +31,24 @@ def grid(quick: bool = False, schemes: tuple[str, ...] = SCHEMES) -> list[Cell]:
     # long runs at the cases' defaults
     rod_long = dict(nodes=8, steps=400) if quick else {}
     for s in schemes:
-        cells.append(Cell("free-rod-2d", s, study="long", **rod_long))
+        long = rod_long or ({"steps": EXPENSIVE[s]} if s in EXPENSIVE else {})
+        cells.append(Cell("free-rod-2d", s, study="long", **long))
         cells.append(Cell("stretch3", s, study="long", steps=500 if quick else None))
     # work-precision: a fixed horizon t = 0.5, fixed steps and adaptive tolerances
     nodes, horizon = (8, 0.05) if quick else (32, 0.5)
     ladders = [500, 1000, 2000, 4000] if quick else [500, 1000, 2000, 4000, 8000, 16000]
     for s in schemes:
         for k in ladders[:2] if quick else ladders:
+            if k > EXPENSIVE.get(s, k):
+                continue
+            repeats = 1 if quick or s in EXPENSIVE else 3
             cells.append(Cell("free-rod-2d", s, nodes=nodes, dt=horizon / k, steps=k,
-                              reference=True, repeats=1 if quick else 3, study="convergence"))
+                              reference=True, repeats=repeats, study="convergence"))
     for s in diffrax:
         for tol in (1e-4, 1e-8) if quick else (1e-4, 1e-6, 1e-8, 1e-10):
+            repeats = 1 if quick or s in EXPENSIVE else 3
             cells.append(Cell("free-rod-2d", s, nodes=nodes, dt=horizon / 500, steps=500,
-                              rtol=tol, atol=tol, reference=True, repeats=1 if quick else 3,
+                              rtol=tol, atol=tol, reference=True, repeats=repeats,
                               study="convergence"))
     # stretch3 linear stability: both branches, inflow speeds up to the saddle-node
     speeds = (0.1,) if quick else (0.05, 0.1, 0.15, 0.2)

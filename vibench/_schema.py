@@ -27,7 +27,7 @@ COLUMNS: dict[str, str] = {
     "compile_time_s": "tracing + compilation time of the first call",
     "repeats": "number of timed runs behind wall_time_s",
     "energy_error": "max_t |E(t) - E(0)| / |E(0)| (closed systems)",
-    "energy_drift": "slope of a least-squares line through the relative energy error, times horizon",
+    "energy_drift": "least-squares slope of the relative energy error, times the horizon",
     "energy_oscillation": "spread of the relative energy error left after removing the drift",
     "energy_balance_error": "max_t |E(t) - E(0) - int P dt| / energy scale (open systems)",
     "momentum_error": "max_t |P(t) - P(0)| / scale, linear momentum (free systems)",
