@@ -45,7 +45,9 @@ def grid(quick: bool = False, schemes: tuple[str, ...] = SCHEMES) -> list[Cell]:
             cells.append(Cell("free-rod-2d", s, nodes=nodes, dt=horizon / k, steps=k,
                               reference=True, repeats=repeats, study="convergence"))
     for s in diffrax:
-        for tol in (1e-4, 1e-8) if quick else (1e-4, 1e-6, 1e-8, 1e-10):
+        tols = (1e-4, 1e-8) if quick else (1e-4, 1e-6, 1e-8, 1e-10)
+        # a 2nd-order pair needs ~1e6 steps at 1e-10: minutes for one point
+        for tol in tols[:-1] if s == "diffrax-heun" and not quick else tols:
             repeats = 1 if quick or s in EXPENSIVE else 3
             cells.append(Cell("free-rod-2d", s, nodes=nodes, dt=horizon / 500, steps=500,
                               rtol=tol, atol=tol, reference=True, repeats=repeats,

@@ -113,11 +113,11 @@ def cmd_run(args) -> int:
     from vibench._runner import run_cell
 
     cell = _cell_from_args(args)
-    row, history = run_cell(cell)
-    if args.out is not None:
-        from vibench._results import ResultStore, cell_id
+    from vibench._results import ResultStore, cell_id
 
-        row["cell_id"] = cell_id(cell.config())
+    row, history = run_cell(cell)
+    row["cell_id"] = cell_id(cell.config())
+    if args.out is not None:
         ResultStore(args.out).add(row, history)
     if args.json:
         print(json.dumps(row, default=str))
