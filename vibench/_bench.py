@@ -46,8 +46,10 @@ def grid(quick: bool = False, schemes: tuple[str, ...] = SCHEMES) -> list[Cell]:
                               reference=True, repeats=repeats, study="convergence"))
     for s in diffrax:
         tols = (1e-4, 1e-8) if quick else (1e-4, 1e-6, 1e-8, 1e-10)
-        # a 2nd-order pair needs ~1e6 steps at 1e-10: minutes for one point
-        for tol in tols[:-1] if s == "diffrax-heun" and not quick else tols:
+        # a 2nd-order pair needs ~1e6 steps at 1e-10, and the implicit baseline
+        # ~2 minutes per point below 1e-6: minutes for one point either way
+        cut = {"diffrax-heun": 3, "diffrax-kvaerno5": 2}.get(s, len(tols))
+        for tol in tols if quick else tols[:cut]:
             repeats = 1 if quick or s in EXPENSIVE else 3
             cells.append(Cell("free-rod-2d", s, nodes=nodes, dt=horizon / 500, steps=500,
                               rtol=tol, atol=tol, reference=True, repeats=repeats,
