@@ -71,15 +71,15 @@ def test_interrupted_bench_resumes_without_recomputing_or_losing_cells(tmp_path)
     out = tmp_path / "b"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     cmd = [sys.executable, "-m", "vibench", "bench", "--quick", "--out", str(out)]
-    proc = subprocess.Popen(cmd, env=env, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                            text=True)
-    seen = 0
-    for line in proc.stderr:  # wait for a few stored cells, then Ctrl-C
-        seen += line.startswith("[")
-        if seen >= 3:
-            break
+    log = open(tmp_path / "first.log", "w")
+    proc = subprocess.Popen(cmd, env=env, stderr=log, stdout=subprocess.DEVNULL)
+    deadline = time.monotonic() + 600
+    while len(list((out / "cells").glob("*.json"))) < 3:  # a few stored cells, then Ctrl-C
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     proc.wait(timeout=120)
+    log.close()
     assert proc.returncode == 130
     before = _cells(out)
     assert len(before) >= 3
