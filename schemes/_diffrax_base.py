@@ -40,7 +40,12 @@ class DiffraxScheme(AbstractScheme):
         prm = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in case.model_params().items()}
         q0, v0 = (jnp.asarray(a, dtype=jnp.float64) for a in case.initial_state())
         solver = self.make_solver(adaptive)
-        term = diffrax.ODETerm(lambda t, y, prm: (y[1], model.acceleration(y[0], y[1], prm)))
+        # open models carry the work of their forces, W' = f . v, as a third state
+        def field(t, y, prm):
+            q, v, _ = y
+            return v, model.acceleration(q, v, prm), model.power(q, v, prm)
+
+        term = diffrax.ODETerm(field)
         if adaptive:
             controller = diffrax.PIDController(rtol=rtol or 0.0, atol=atol or 0.0)
         else:
@@ -50,19 +55,19 @@ class DiffraxScheme(AbstractScheme):
             t1 = dt * steps.astype(dt.dtype)
             ts = jnp.linspace(0.0, t1, frames)
             sol = diffrax.diffeqsolve(
-                term, solver, t0=0.0, t1=t1, dt0=dt, y0=(q0, v0), args=prm,
+                term, solver, t0=0.0, t1=t1, dt0=dt, y0=(q0, v0, jnp.zeros(())), args=prm,
                 saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
                 max_steps=MAX_STEPS, adjoint=diffrax.ForwardMode(), throw=False,
             )
-            qs, vs = sol.ys
+            qs, vs, ws = sol.ys
             ps = jax.vmap(model.momentum, in_axes=(0, 0, None))(qs, vs, prm)
-            return sol.ts, qs, ps, sol.result._value, sol.stats["num_steps"], sol.stats.get(
+            return sol.ts, qs, ps, ws, sol.result._value, sol.stats["num_steps"], sol.stats.get(
                 "num_rejected_steps", jnp.asarray(0))
 
         args = (prm, q0, v0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps))
         key = (type(self).__name__, model.static_key(), frames, adaptive, rtol, atol)
         exe, compile_s = compiled(key, lambda: run, args)
-        (ts, qs, ps, result, nsteps, nrej), wall = timed(exe, args, repeats)
+        (ts, qs, ps, ws, result, nsteps, nrej), wall = timed(exe, args, repeats)
         qs, ps = np.asarray(qs), np.asarray(ps)
         status, reason, failed = "ok", None, None
         finite = np.all(np.isfinite(qs), axis=1) & np.all(np.isfinite(ps), axis=1)
@@ -79,6 +84,7 @@ class DiffraxScheme(AbstractScheme):
             wall_time_s=wall, compile_time_s=compile_s, repeats=repeats,
             stats={"newton_iterations": None, "num_steps": nsteps,
                    "rhs_evals": nsteps * self.stages, "rejected_steps": int(nrej)},
+            work=None if model.closed else np.asarray(ws),
         )
 
 

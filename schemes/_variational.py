@@ -50,23 +50,36 @@ class VariationalScheme(AbstractScheme):
 
     def _step(self, model, prm, dt):
         grads = jax.grad(self.discrete_lagrangian, argnums=(1, 2, 3))
+        n = model.n_dof
+        m = 0 if model.constraints(jnp.zeros(n), prm) is None else model.constraints(
+            jnp.zeros(n), prm).shape[0]
 
         def step(state):
-            q0, p0 = state
+            q0, p0, work = state
+            # SHAKE (Marsden & West 2001, sec. 3.5): p0 + D1 L_d + f- + G(q0)^T lam = 0
+            # and g(q1) = 0; the constraint force is scaled by dt so lam is a pressure
+            big_g = jax.jacfwd(model.constraints)(q0, prm) if m else None
 
-            def residual(delta):
+            def residual(x):
+                delta = x[:n]
                 g0, _, gv = grads(model, q0, q0 + delta, delta / dt, dt, prm)
                 fm, _ = self.discrete_forces(model, q0, q0 + delta, delta / dt, dt, prm)
-                return p0 + g0 - gv / dt + fm
+                r = p0 + g0 - gv / dt + fm
+                if not m:
+                    return r
+                return jnp.concatenate([r + dt * big_g.T @ x[n:],
+                                        model.constraints(q0 + delta, prm)])
 
-            guess = dt * model.velocity(q0, p0, prm)
-            delta, its, ok = newton_solve(
-                residual, guess, tol=self.newton_tol, maxiter=self.newton_maxiter
+            guess = jnp.concatenate([dt * model.velocity(q0, p0, prm), jnp.zeros(m)])
+            x, its, ok = newton_solve(
+                residual, guess, tol=self.newton_tol, maxiter=self.newton_maxiter, measured=n
             )
+            delta = x[:n]
             q1, v = q0 + delta, delta / dt
             _, g1, gv = grads(model, q0, q1, v, dt, prm)
-            _, fp = self.discrete_forces(model, q0, q1, v, dt, prm)
-            return (q1, g1 + gv / dt + fp), its, ok
+            fm, fp = self.discrete_forces(model, q0, q1, v, dt, prm)
+            # discrete work of the Lagrange-d'Alembert forces: (f- + f+) . v
+            return (q1, g1 + gv / dt + fp, work + jnp.dot(fm + fp, v)), its, ok
 
         return step
 
@@ -77,14 +90,15 @@ class VariationalScheme(AbstractScheme):
 
         def run(prm, q0, v0, dt, steps):
             p0 = model.momentum(q0, v0, prm)
-            saved, ks, its, bad, code = frame_loop(self._step(model, prm, dt), (q0, p0), steps,
+            state0 = (q0, p0, jnp.zeros(()))
+            saved, ks, its, bad, code = frame_loop(self._step(model, prm, dt), state0, steps,
                                                    frames)
             return saved, ks, its, bad, code
 
         args = (prm, q0, v0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps))
         key = (type(self).__name__, model.static_key(), frames)
         exe, compile_s = compiled(key, lambda: run, args)
-        ((qs, ps), ks, its, bad, code), wall = timed(exe, args, repeats)
+        ((qs, ps, ws), ks, its, bad, code), wall = timed(exe, args, repeats)
         bad, code = int(bad), int(code)
         status, reason, failed = "ok", None, None
         if code == NOT_FINITE:
@@ -98,4 +112,5 @@ class VariationalScheme(AbstractScheme):
             wall_time_s=wall, compile_time_s=compile_s, repeats=repeats,
             stats={"newton_iterations": int(its) / max(taken, 1), "num_steps": taken,
                    "rhs_evals": None},
+            work=None if model.closed else np.asarray(ws),
         )

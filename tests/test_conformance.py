@@ -28,7 +28,8 @@ ORDER_EXCEPTIONS = {
 
 
 def _smoke(case):
-    setup = make_case(case, None, {}).convergence
+    cls = CASES[case]
+    setup = cls.smoke if cls.smoke is not None else cls.convergence
     nodes, params = setup.get("nodes"), tuple(sorted(setup.get("params", {}).items()))
     return nodes, params
 

@@ -37,14 +37,23 @@ class BadInput(ValueError):
 class Parameter:
     """A case parameter: default value, meaning with units, and allowed range."""
 
-    default: float
+    default: float | str
     doc: str
     low: float = -np.inf
     high: float = np.inf
     low_inclusive: bool = True
     integer: bool = False
+    #: a named choice instead of a number (e.g. the supports of a pipe)
+    choices: tuple[str, ...] | None = None
 
-    def check(self, name: str, value: float) -> float:
+    def check(self, name: str, value: float | str) -> float | str:
+        if self.choices is not None:
+            if value not in self.choices:
+                raise BadInput(f"parameter {name}={value!r} is not allowed; allowed: "
+                               f"{', '.join(self.choices)} ({self.doc})")
+            return str(value)
+        if isinstance(value, str):
+            raise BadInput(f"parameter {name}={value!r} must be a number ({self.doc})")
         ok_low = value >= self.low if self.low_inclusive else value > self.low
         if not (np.isfinite(value) and ok_low and value <= self.high):
             lo = "[" if self.low_inclusive else "("
@@ -76,6 +85,9 @@ class Trajectory:
     compile_time_s: float = float("nan")
     repeats: int = 1
     stats: dict[str, float] = dataclasses.field(default_factory=dict)
+    #: work of the non-conservative forces since t = 0, per frame (open models):
+    #: the scheme's own discrete quadrature of the power
+    work: np.ndarray | None = None
 
 
 class AbstractModel(abc.ABC):
@@ -125,22 +137,58 @@ class AbstractModel(abc.ABC):
 
         return jax.hessian(self.lagrangian, argnums=1)(q, jnp.zeros_like(q), prm)
 
+    def constraints(self, q, prm):
+        """Holonomic constraints ``g(q) = 0`` (shape (m,)), or None for an unconstrained model.
+
+        The schemes carry their multipliers: the variational ones in the step
+        (SHAKE / RATTLE, Marsden & West 2001 sec. 3.5), the ODE baselines at
+        acceleration level only, so that their drift is measured.
+        """
+        return None
+
+    def _kkt_solve(self, q, prm, m_matrix, rhs, rhs_g):
+        import jax
+        import jax.numpy as jnp
+
+        big_g = jax.jacfwd(self.constraints)(q, prm)
+        m = big_g.shape[0]
+        kkt = jnp.block([[m_matrix, big_g.T], [big_g, jnp.zeros((m, m))]])
+        return jnp.linalg.solve(kkt, jnp.concatenate([rhs, rhs_g]))[: q.size]
+
     def velocity(self, q, p, prm):
-        """Inverse Legendre transform; exact for Lagrangians quadratic in v."""
+        """Inverse Legendre transform; exact for Lagrangians quadratic in v.
+
+        With constraints, the velocity tangent to them whose momentum differs
+        from ``p`` by a constraint force (the RATTLE projection).
+        """
         import jax.numpy as jnp
 
         b = self.momentum(q, jnp.zeros_like(q), prm)
-        return jnp.linalg.solve(self.mass_matrix(q, prm), p - b)
+        if self.constraints(q, prm) is None:
+            return jnp.linalg.solve(self.mass_matrix(q, prm), p - b)
+        m = self.constraints(q, prm).shape[0]
+        return self._kkt_solve(q, prm, self.mass_matrix(q, prm), p - b, jnp.zeros(m))
 
     def acceleration(self, q, v, prm):
-        """Solve the Euler-Lagrange equations M(q) a = dL/dq - (d2L/dv dq) v + f."""
+        """Solve the Euler-Lagrange equations M(q) a = dL/dq - (d2L/dv dq) v + f.
+
+        With constraints: the index-1 form, ``G a = -(d/dq (G v)) v`` with the
+        multipliers eliminated (nothing holds ``g`` or ``G v`` at zero).
+        """
         import jax
         import jax.numpy as jnp
 
         dldq = jax.grad(self.lagrangian, argnums=0)(q, v, prm)
         mixed = jax.jvp(lambda qq: self.momentum(qq, v, prm), (q,), (v,))[1]
         rhs = dldq - mixed + self.force(q, v, prm)
-        return jnp.linalg.solve(self.mass_matrix(q, prm), rhs)
+        if self.constraints(q, prm) is None:
+            return jnp.linalg.solve(self.mass_matrix(q, prm), rhs)
+
+        def gdot(qq):
+            return jax.jvp(lambda x: self.constraints(x, prm), (qq,), (v,))[1]
+
+        curvature = jax.jvp(gdot, (q,), (v,))[1]
+        return self._kkt_solve(q, prm, self.mass_matrix(q, prm), rhs, -curvature)
 
     def energy(self, q, v, prm):
         import jax.numpy as jnp
@@ -180,7 +228,9 @@ class AbstractCase(abc.ABC):
     default_steps: ClassVar[int]
     #: setup of the temporal-order measurement: nodes, t_final, params
     convergence: ClassVar[dict] = {}
-    #: which diagnostics apply: subset of {'energy', 'energy_balance', 'momentum'}
+    #: a small, soft setup for smoke runs (nodes, params); default: ``convergence``
+    smoke: ClassVar[dict | None] = None
+    #: which diagnostics apply: subset of {'energy', 'energy_balance', 'momentum', 'volume'}
     diagnostics: ClassVar[frozenset[str]] = frozenset({"energy"})
 
     def __init__(self, nodes: int | None = None, **params: float):
@@ -196,7 +246,7 @@ class AbstractCase(abc.ABC):
             allowed = ", ".join(sorted(self.parameters)) or "none"
             raise BadInput(f"case {self.name} has no parameter {unknown[0]!r}; allowed: {allowed}")
         self.nodes = int(nodes)
-        self.params = {k: p.check(k, float(params.get(k, p.default)))
+        self.params = {k: p.check(k, params.get(k, p.default))
                        for k, p in self.parameters.items()}
         self.model = self.make_model()
 
@@ -210,6 +260,10 @@ class AbstractCase(abc.ABC):
     @abc.abstractmethod
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Initial (q, v) as float64 arrays."""
+
+    def energy_reference(self) -> float | None:
+        """Energy of the case's base state (None: 0); errors are relative to E(0) - this."""
+        return None
 
     def evaluate(self, traj: Trajectory) -> dict[str, Any]:
         """Case-specific columns (keys start with 'case_'); default none."""

@@ -18,13 +18,17 @@ def newton_solve(
     *,
     tol: float = 1e-13,
     maxiter: int = 20,
+    measured: int | None = None,
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Solve ``residual(x) = 0`` by Newton's method from ``x0``.
 
     Converged when the last update is below ``tol * (1 + |x|_inf)``: for the
     discrete Euler-Lagrange equations this leaves the residual at round-off,
     which is what exact discrete momentum maps need.  Returns ``(x,
-    iterations, converged)``; a non-converged solve is reported by the caller
+    iterations, converged)``.  ``measured``: only the first ``measured`` entries
+    enter the test (the positions, not the multipliers of a constrained step,
+    which the stiff constraint rows determine only to ``cond(J) eps``).  A
+    non-converged solve is reported by the caller
     as a failed run, never hidden.
     """
 
@@ -39,8 +43,9 @@ def newton_solve(
     def body(carry):
         x, it, _ = carry
         x_new, _ = update(x)
-        step = jnp.max(jnp.abs(x_new - x))
-        done = step <= tol * (1.0 + jnp.max(jnp.abs(x_new)))
+        k = x.size if measured is None else measured
+        step = jnp.max(jnp.abs(x_new[:k] - x[:k]))
+        done = step <= tol * (1.0 + jnp.max(jnp.abs(x_new[:k])))
         return x_new, it + 1, done | ~jnp.isfinite(step)
 
     x, it, done = jax.lax.while_loop(cond, body, (x0, jnp.asarray(0), jnp.asarray(False)))

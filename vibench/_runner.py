@@ -81,8 +81,12 @@ def _invariants(case: AbstractCase, traj: Trajectory):
     prm = {k: jnp.asarray(v, jnp.float64) for k, v in case.model_params().items()}
     q, p = jnp.asarray(traj.q), jnp.asarray(traj.p)
 
+    constrained = model.constraints(q[0], prm) is not None
+
     def one(q, p):
         out = {"energy": model.energy(q, model.velocity(q, p, prm), prm)}
+        if constrained:
+            out["volume"] = jnp.max(jnp.abs(model.constraints(q, prm)))
         if model.free:
             out["maps"] = model.momentum_maps(q, p, prm)
             out["scale"] = model.momentum_scale(q, p, prm)
@@ -99,14 +103,26 @@ def diagnostics(case: AbstractCase, traj: Trajectory) -> tuple[dict, pd.DataFram
     """Row fields and the history of the diagnostics that apply to the case."""
     row: dict[str, Any] = {}
     hist = {"t": traj.t}
-    if traj.status != "ok" or not ({"energy", "momentum"} & case.diagnostics):
+    if traj.status != "ok" or not case.diagnostics:
         return row, pd.DataFrame(hist).iloc[_decimate(len(traj.t))]
     inv = _invariants(case, traj)
+    energy = inv["energy"]
+    base = case.energy_reference()
+    # relative to the energy the run adds to its base state (for a tube: the
+    # steady flow's energy is a constant that would make any error look small)
+    scale = abs(energy[0] - base) if base is not None else abs(energy[0])
     if "energy" in case.diagnostics:
-        err = mt.relative_change(inv["energy"])
+        err = mt.relative_change(energy, scale)
         hist["energy_error"] = err
         row.update(energy_error=mt.max_abs(err), energy_drift=mt.drift(traj.t, err),
                    energy_oscillation=mt.oscillation(traj.t, err))
+    if "energy_balance" in case.diagnostics and traj.work is not None:
+        res = (energy - energy[0] - traj.work) / scale
+        hist["energy_balance_error"] = res
+        row["energy_balance_error"] = mt.max_abs(res)
+    if "volume" in case.diagnostics and "volume" in inv:
+        hist["volume_error"] = inv["volume"]
+        row["volume_error"] = mt.max_abs(inv["volume"])
     if "momentum" in case.diagnostics:
         for key, col in (("linear", "momentum_error"), ("angular", "angular_momentum_error")):
             values = inv["maps"][key]

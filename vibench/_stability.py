@@ -44,3 +44,139 @@ def leading_eigenvalue(a: np.ndarray) -> complex:
     """The eigenvalue with the largest real part (ties: larger imaginary part)."""
     ev = np.linalg.eigvals(a)
     return complex(ev[np.lexsort((-ev.imag, -ev.real))[0]])
+
+
+# --- fluid-conveying tubes: critical flow speed (physics.md sec. 6) ---------
+
+#: the flow-speed scan: step and upper end of the search for the first crossing
+U_STEP, U_MAX = 0.25, 30.0
+#: a real part counts as growth above this fraction of the largest |eigenvalue|
+#: (the eigenvalue solver's round-off on the stiff axial / shear modes)
+GROWTH_TOL = 1e-9
+
+
+_LINEAR: dict = {}
+
+
+def _linear_matrices(model: AbstractModel):
+    """Compiled ``prm -> (q*, M, C, K)`` of ``M dq'' + C dq' + K dq = 0`` at the equilibrium.
+
+    One compiled function per model shape (parameters are traced).
+    """
+    key = model.static_key()
+    if key not in _LINEAR:
+        _LINEAR[key] = _build_linear_matrices(model)
+    return _LINEAR[key]
+
+
+def _build_linear_matrices(model: AbstractModel):
+    n = model.n_dof
+
+    def forces(q, v, prm):
+        dldq = jax.grad(model.lagrangian, argnums=0)(q, v, prm)
+        mixed = jax.jvp(lambda qq: model.momentum(qq, v, prm), (q,), (v,))[1]
+        return dldq - mixed + model.force(q, v, prm)
+
+    @jax.jit
+    def run(prm, q_guess):
+        zero = jnp.zeros(n)
+
+        def accel(q):
+            return model.acceleration(q, zero, prm)
+
+        q, _, ok = newton_solve(accel, q_guess, tol=1e-15, maxiter=50)
+        m = model.mass_matrix(q, prm)
+        k = -jax.jacfwd(forces, argnums=0)(q, zero, prm)
+        c = -jax.jacfwd(forces, argnums=1)(q, zero, prm)
+        return q, m, c, k, ok
+
+    return run
+
+
+class FlowSpectrum:
+    """Eigenvalues of a tube's linearization as a function of the flow speed ``u``.
+
+    The flow enters the tube model only through ``sqrt(beta) u`` and ``u^2``
+    and the straight tube is an equilibrium at every ``u``, so the
+    linearization is exactly ``M dq'' + u C1 dq' + (K0 + u^2 K2) dq = 0``:
+    two linearizations (``u = 0`` and ``u = 1``) give every ``u`` by one
+    eigenvalue solve (tests compare with a direct linearization).
+    """
+
+    def __init__(self, model: AbstractModel, prm: dict, q_guess):
+        run = _linear_matrices(model)
+        guess = jnp.asarray(q_guess, jnp.float64)
+        out = []
+        for u in (0.0, 1.0):
+            p = {k: jnp.asarray(v, jnp.float64) for k, v in prm.items()}
+            p["u"] = jnp.asarray(u, jnp.float64)
+            q, m, c, k, ok = run(p, guess)
+            deviation = float(jnp.max(jnp.abs(q - guess)))
+            if not bool(ok) or deviation > 1e-9:
+                raise RuntimeError(f"straight tube is not an equilibrium at u={u} "
+                                   f"(deviation {deviation:.2e})")
+            out.append((np.asarray(m), np.asarray(c), np.asarray(k)))
+        (m0, _, k0), (_, c1, k1) = out
+        self.minv = np.linalg.inv(m0)
+        self.c1, self.k0, self.k2 = c1, k0, k1 - k0
+        self.n = m0.shape[0]
+
+    def eigenvalues(self, u: float) -> np.ndarray:
+        n = self.n
+        a = np.zeros((2 * n, 2 * n))
+        a[:n, n:] = np.eye(n)
+        a[n:, :n] = -self.minv @ (self.k0 + u**2 * self.k2)
+        a[n:, n:] = -self.minv @ (u * self.c1)
+        return np.linalg.eigvals(a)
+
+    def growth(self, u: float) -> tuple[float, complex]:
+        """Largest real part beyond round-off (0 if none) and its eigenvalue."""
+        ev = self.eigenvalues(u)
+        lead = ev[np.argmax(ev.real)]
+        tol = GROWTH_TOL * np.max(np.abs(ev))
+        return (float(lead.real) if lead.real > tol else 0.0), complex(lead)
+
+    def leading(self, u: float, modes: int = 6) -> complex:
+        """Leading eigenvalue among the ``modes`` slowest modes (smallest |lambda|).
+
+        What a smooth initial deflection excites and a run's growth rate is
+        compared with; the fast axial and shear modes are left out.
+        """
+        ev = self.eigenvalues(u)
+        slow = ev[np.argsort(np.abs(ev))[: 2 * modes]]
+        return complex(slow[np.argmax(slow.real)])
+
+    def frequencies(self, u: float, count: int = 3) -> list[float]:
+        ev = self.eigenvalues(u)
+        tol = GROWTH_TOL * np.max(np.abs(ev))
+        return [float(w) for w in np.sort(ev.imag[ev.imag > tol])[:count]]
+
+    def critical(self, u_step: float = U_STEP, u_max: float = U_MAX, rel: float = 1e-7):
+        """First flow speed at which an eigenvalue's real part turns positive.
+
+        A scan by ``u_step`` brackets the first crossing; bisection narrows it
+        to ``rel``.  A damped system crosses transversally; an undamped one
+        (``beta = 0``, Beck's column) has purely imaginary eigenvalues until
+        two coalesce and split, so the same test ("a real part beyond
+        round-off") finds the coalescence point.  Returns ``(u, omega, kind)``
+        or ``(None, None, None)`` if stable up to ``u_max``.
+        """
+        lo = 0.0
+        u = u_step
+        while u <= u_max + 1e-12:
+            if self.growth(u)[0] > 0:
+                break
+            lo, u = u, u + u_step
+        else:
+            return None, None, None
+        hi = u
+        while hi - lo > rel * hi:
+            mid = 0.5 * (lo + hi)
+            if self.growth(mid)[0] > 0:
+                hi = mid
+            else:
+                lo = mid
+        _, lead = self.growth(hi)
+        scale = np.max(np.abs(self.eigenvalues(hi)))
+        kind = "divergence" if abs(lead.imag) <= 1e-6 * scale else "flutter"
+        return hi, (0.0 if kind == "divergence" else abs(lead.imag)), kind

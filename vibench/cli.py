@@ -1,4 +1,4 @@
-"""Command line: ``vibench list | run | bench | report``.
+"""Command line: ``vibench list | run | stability | bench | report``.
 
 Exit codes: 0 success, 1 a run failed (or diverged), 2 bad input (the message
 says what was wrong and what is allowed).
@@ -31,8 +31,8 @@ def _parse_sets(pairs: list[str]) -> dict[str, float]:
             raise BadInput(f"--set expects key=value (a case parameter and a number); got {pair!r}")
         try:
             out[key.strip()] = float(value)
-        except ValueError:
-            raise BadInput(f"--set {key}: value must be a number; got {value!r}") from None
+        except ValueError:  # a named choice; the case says whether it is one
+            out[key.strip()] = value.strip()
     return out
 
 
@@ -57,6 +57,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--repeats", type=int, default=1, help="timed runs (minimum reported)")
     run.add_argument("--json", action="store_true")
     run.add_argument("--out", type=Path, help="also store the cell in this results directory")
+    stab = sub.add_parser("stability", help="linear stability of a tube case (critical flow speed)")
+    stab.add_argument("--case", required=True)
+    stab.add_argument("--nodes", type=int)
+    stab.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    stab.add_argument("--json", action="store_true")
     bench = sub.add_parser("bench", help="the default grid: table and report")
     bench.add_argument("--quick", action="store_true", help="a small grid (smoke test)")
     bench.add_argument("--out", type=Path, default=None)
@@ -128,6 +133,30 @@ def cmd_run(args) -> int:
     return 0 if row["status"] == "ok" else 1
 
 
+def cmd_stability(args) -> int:
+    import time
+
+    from vibench import _registry
+    from vibench._runner import make_case
+
+    params = _parse_sets(args.set)
+    case = make_case(args.case, args.nodes, params)
+    if not hasattr(case, "stability"):
+        have = [n for n in _registry.names("case")
+                if hasattr(_registry.case_class(n), "stability")]
+        raise BadInput(f"case {case.name} has no linear stability analysis; "
+                       f"cases with one: {', '.join(have)}")
+    start = time.perf_counter()
+    out = {"case": case.name, "nodes": case.nodes, "params": case.params, **case.stability(),
+           "time_s": time.perf_counter() - start}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for key, value in out.items():
+            print(f"{key:16s} {value}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from vibench._sweep import sweep
 
@@ -146,7 +175,8 @@ def cmd_report(args) -> int:
     return 0
 
 
-COMMANDS = {"list": cmd_list, "run": cmd_run, "bench": cmd_bench, "report": cmd_report}
+COMMANDS = {"list": cmd_list, "run": cmd_run, "stability": cmd_stability, "bench": cmd_bench,
+            "report": cmd_report}
 
 
 def main(argv: list[str] | None = None) -> int:

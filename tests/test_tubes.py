@@ -1,0 +1,144 @@
+"""The planar garden hose against pipe-flow theory (physics.md sec. 8) and its invariants."""
+
+from __future__ import annotations
+
+import csv
+import json
+import pathlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from cases.tubes import CantileverFlutter, CollapsibleTube, SupportedPipe
+from vibench import cli
+from vibench._runner import Cell, run_cell
+
+REFERENCE = pathlib.Path(__file__).resolve().parents[2] / "shared" / "reference"
+CANTILEVER_OMEGA = np.array([3.51601527, 22.03449156, 61.69721441])
+
+
+def _flutter_reference():
+    path = REFERENCE / "cantilever_flutter.csv"
+    if not path.exists():  # the values of physics.md sec. 8, the same source
+        return [(0.0, 4.478), (0.1, 4.750), (0.2, 5.591), (0.5, 9.322), (0.8, 13.493)]
+    with path.open() as f:
+        return [(float(r["beta"]), float(r["u_cf"])) for r in csv.DictReader(f)]
+
+
+def _stability(capsys, *args):
+    assert cli.main(["stability", *args, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+@pytest.mark.parametrize(("beta", "u_cf"), _flutter_reference())
+def test_cantilever_flutter_speed_matches_gregory_paidoussis(capsys, beta, u_cf):
+    out = _stability(capsys, "--case", "cantilever-flutter", "--set", f"beta={beta}",
+                     "--nodes", "64")
+    assert out["kind"] == "flutter"
+    assert abs(out["u_critical"] / u_cf - 1) < 5e-3
+
+
+@pytest.mark.parametrize(("ends", "u_div"), [("pinned-pinned", np.pi),
+                                              ("clamped-clamped", 2 * np.pi)])
+def test_supported_pipe_divergence(capsys, ends, u_div):
+    out = _stability(capsys, "--case", "supported-pipe", "--set", f"ends={ends}",
+                     "--nodes", "64")
+    assert out["kind"] == "divergence"
+    assert out["omega_critical"] == 0.0
+    assert abs(out["u_critical"] / u_div - 1) < 5e-3
+
+
+def test_pinned_pipe_frequencies_follow_theory():
+    case = SupportedPipe(64, beta=0.0, ends="pinned-pinned")
+    n = np.arange(1, 4)
+    for u in (0.0, 1.0, 2.0, 3.0):
+        exact = n * np.pi * np.sqrt(n**2 * np.pi**2 - u**2)
+        got = np.array(case.spectrum.frequencies(u, 3))
+        assert np.max(np.abs(got / exact - 1)) < 5e-3, (u, got, exact)
+
+
+def test_cantilever_frequencies_converge_at_second_order():
+    errors = []
+    nodes = (9, 17, 33)
+    for n in nodes:
+        case = CantileverFlutter(n, EA=1e7, GA=1e7, rhoI=1e-9)
+        errors.append(np.abs(np.array(case.spectrum.frequencies(0.0, 3)) / CANTILEVER_OMEGA - 1))
+    errors = np.array(errors)
+    slopes = np.log(errors[:-1] / errors[1:]) / np.log(2.0)
+    assert np.all(slopes > 1.7), (errors, slopes)
+    assert np.all(errors[-1] < 2e-3)
+
+
+def test_flow_spectrum_polynomial_in_u_matches_direct_linearization():
+    from vibench._stability import _linear_matrices
+
+    case = CantileverFlutter(8)
+    red = case.model.reduced()
+    q0 = jnp.asarray(red.straight().reshape(-1)[red.free_index])
+    prm = {k: jnp.asarray(v) for k, v in {**case.model_params(), "u": 3.0}.items()}
+    _, m, c, k, ok = _linear_matrices(red)(prm, q0)
+    assert bool(ok)
+    n = red.n_dof
+    a = np.zeros((2 * n, 2 * n))
+    a[:n, n:] = np.eye(n)
+    a[n:, :n] = -np.linalg.solve(m, k)
+    a[n:, n:] = -np.linalg.solve(m, c)
+    direct = np.sort_complex(np.linalg.eigvals(a))
+    poly = np.sort_complex(case.spectrum.eigenvalues(3.0))
+    assert np.allclose(poly, direct, rtol=1e-7, atol=1e-7 * np.max(np.abs(direct)))
+
+
+def test_labelled_and_reduced_models_agree():
+    case = CollapsibleTube(6)
+    m, red = case.model, case.model.reduced()
+    prm = {k: jnp.asarray(v) for k, v in case.model_params().items()}
+    q, v = case.initial_state()
+    v = v + 0.1 * np.sin(np.arange(v.size))  # any velocity; project it onto the constraints
+    v = np.asarray(m.velocity(q, m.momentum(q, v, prm), prm))
+    n = red.n_dof
+    lag, lag_red = jax.jit(m.lagrangian), jax.jit(red.lagrangian)
+    assert np.isclose(float(lag(q, v, prm)), float(lag_red(q[:n], v[:n], prm)), rtol=1e-12)
+    a_full = np.asarray(jax.jit(m.acceleration)(q, v, prm))[:n]
+    a_red = np.asarray(jax.jit(red.acceleration)(q[:n], v[:n], prm))
+    assert np.allclose(a_full, a_red, rtol=1e-8, atol=1e-8 * np.max(np.abs(a_red)))
+
+
+def test_collapsible_tube_volume_constraint_held_by_spacetime_vi():
+    row, _ = run_cell(Cell("collapsible-tube", "spacetime-vi", steps=10_000))
+    assert row["status"] == "ok"
+    assert row["volume_error"] <= 1e-10
+    base, _ = run_cell(Cell("collapsible-tube", "diffrax-tsit5", steps=10_000))
+    assert base["volume_error"] is not None  # measured, not hidden
+
+
+@pytest.mark.parametrize("scheme", ["spacetime-vi", "symplectic-euler"])
+def test_supported_pipe_energy_bounded(scheme):
+    row, hist = run_cell(Cell("supported-pipe", scheme, nodes=8, dt=1e-4, steps=10_000,
+                              params=(("EA", 1e4), ("GA", 1e4), ("rhoI", 1e-3),
+                                      ("amplitude", 0.05))))
+    assert row["status"] == "ok"
+    # dt * omega_max ~ 0.3 here: a few percent of the perturbation energy for the
+    # 1st-order scheme, a few 1e-3 for the 2nd-order one; bounded, not drifting
+    assert row["energy_error"] < (0.1 if scheme == "symplectic-euler" else 1e-2)
+    assert abs(row["energy_drift"]) < max(row["energy_oscillation"], 1e-12)
+    err = np.abs(hist["energy_error"].to_numpy())
+    half = len(err) // 2
+    assert err[half:].max() < 2.0 * err[:half].max()
+
+
+@pytest.mark.parametrize(("scheme", "order"), [("spacetime-vi", 2), ("symplectic-euler", 1),
+                                               ("diffrax-heun", 2)])
+def test_cantilever_energy_balance_shrinks_at_the_scheme_order(scheme, order):
+    res = []
+    dts = (4e-4, 2e-4, 1e-4)
+    for dt in dts:
+        row, _ = run_cell(Cell("cantilever-flutter", scheme, nodes=6, dt=dt,
+                               steps=int(round(0.2 / dt)),
+                               params=(("EA", 1e3), ("GA", 1e3), ("rhoI", 1e-2),
+                                       ("amplitude", 0.05)), frames=51))
+        assert row["status"] == "ok"
+        res.append(row["energy_balance_error"])
+    slope = np.polyfit(np.log(dts), np.log(res), 1)[0]
+    assert slope > order - 0.3, (res, slope)
