@@ -33,10 +33,13 @@ def test_run_json_has_the_contract_keys_and_nulls_what_does_not_apply(capsys):
 
 
 @pytest.mark.parametrize("argv, allowed", [
-    (["--case", "no-such-case", "--scheme", "spacetime-vi"], "known cases: free-rod-2d"),
+    (["--case", "no-such-case", "--scheme", "spacetime-vi"], "known cases: cantilever-flutter"),
     (["--case", "stretch3", "--scheme", "no-such"], "known schemes: diffrax-dopri5"),
     (["--case", "free-rod-2d", "--scheme", "spacetime-vi", "--dt", "-1"], "> 0"),
     (["--case", "free-rod-2d", "--scheme", "spacetime-vi", "--nodes", "1"], "3 <= nodes"),
+    (["--case", "free-rod-2d", "--scheme", "spacetime-vi", "--set", "EA=stiff"], "must be a number"),
+    (["--case", "supported-pipe", "--scheme", "spacetime-vi", "--set", "ends=hinged"],
+     "allowed: pinned-pinned, clamped-clamped, clamped-pinned"),
     (["--case", "free-rod-2d", "--scheme", "spacetime-vi", "--set", "not-a-pair"], "key=value"),
     (["--case", "free-rod-2d", "--scheme", "spacetime-vi", "--set", "EA=-5"], "allowed: (0"),
     (["--case", "free-rod-2d", "--scheme", "spacetime-vi", "--set", "nope=1"], "allowed: EA"),
@@ -92,3 +95,13 @@ def test_interrupted_bench_resumes_without_recomputing_or_losing_cells(tmp_path)
     assert len(after) > len(before)
     assert (out / "report.md").is_file() and (out / "report.html").is_file()
     assert (out / "results.csv").is_file() and (out / "provenance.json").is_file()
+
+
+@pytest.mark.parametrize(("argv", "allowed"), [
+    (["--case", "free-rod-2d"], "cases with one: cantilever-flutter"),
+    (["--case", "cantilever-flutter", "--nodes", "2"], "4 <= nodes"),
+    (["--case", "cantilever-flutter", "--set", "beta=1.5"], "allowed: [0, 0.99]"),
+])
+def test_stability_bad_input_exits_2(argv, allowed, capsys):
+    assert main(["stability", *argv]) == 2
+    assert allowed in capsys.readouterr().err

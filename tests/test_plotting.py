@@ -1,3 +1,4 @@
+import io
 import subprocess
 import sys
 import warnings
@@ -186,3 +187,115 @@ def test_save_png_small_and_atomic(tmp_path):
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
     assert len(data) < 100_000
     assert [p.name for p in tmp_path.iterdir()] == ["wp.png"]
+
+
+# --- tube studies: flutter, dt-limit, u_cf(beta), volume ---------------------------------
+
+
+def apparent_df():
+    rows = []
+    for scheme, shift in (("spacetime-vi", 0.0), ("diffrax-tsit5", 0.2)):
+        for dt in (1e-3, 2e-3, 4e-3):
+            rows.append({"scheme": scheme, "dt": dt, "u_app": 5.0 + shift * dt / 1e-3,
+                         "u_critical": 5.0})
+    rows.append({"scheme": "diffrax-tsit5", "dt": 8e-3, "u_app": np.nan, "u_critical": 5.0})
+    return pd.DataFrame(rows)
+
+
+def dt_limit_df():
+    rows = []
+    for scheme, limit in (("spacetime-vi", 0.08), ("diffrax-tsit5", 0.02)):
+        for nodes in (8, 16, 32):
+            for dt in (0.1, 0.05, 0.025, 0.0125):
+                stable = dt <= limit * 8 / nodes
+                rows.append({"scheme": scheme, "nodes": nodes, "dt": dt,
+                             "status": "ok" if stable else "unstable"})
+    return pd.DataFrame(rows)
+
+
+def test_apparent_speed_chart_lines_and_theory():
+    fig = plotting.apparent_speed_chart(apparent_df(), title="flutter")
+    (ax,) = fig.axes
+    assert ax.get_xscale() == "log"
+    labels = [ln.get_label() for ln in ax.get_lines()]
+    assert labels == ["diffrax-tsit5 (1 without u_app)", "spacetime-vi", "linear theory"]
+    assert len(ax.get_lines()[0].get_xdata()) == 3  # the NaN pair is not drawn
+    assert list(ax.get_lines()[2].get_ydata()) == [5.0, 5.0]
+
+
+def test_apparent_speed_chart_without_values_notes():
+    app = apparent_df().assign(u_app=np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fig = plotting.apparent_speed_chart(app)
+        fig.savefig(io.BytesIO(), format="png")  # a log axis with nothing on it must still draw
+    assert not any(len(ln.get_xdata()) for ln in fig.axes[0].get_lines()[:-1])
+    assert any("no apparent critical speed" in t.get_text() for t in fig.axes[0].texts)
+
+
+def test_largest_stable_dt():
+    best = plotting.largest_stable_dt(dt_limit_df())
+    got = {(r.scheme, r.nodes): r.dt for r in best.itertuples()}
+    assert got[("spacetime-vi", 8)] == 0.05 and got[("spacetime-vi", 32)] == 0.0125
+    assert got[("diffrax-tsit5", 8)] == 0.0125
+    assert np.isnan(got[("diffrax-tsit5", 16)])  # no stable try at all
+
+
+def test_dt_limit_chart_filled_hollow_and_limit_line():
+    df = dt_limit_df()
+    fig = plotting.dt_limit_chart(df, title="dt map")
+    (ax,) = fig.axes
+    assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
+    assert ax.xaxis.get_transform().base == 2
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    assert list(lines["spacetime-vi"].get_ydata()) == [0.05, 0.025, 0.0125]
+    assert len(lines["diffrax-tsit5"].get_xdata()) == 1
+    hollow = sum(len(c.get_offsets()) for c in ax.collections
+                 if len(c.get_offsets()) and len(c.get_facecolors()) == 0)
+    filled = sum(len(c.get_offsets()) for c in ax.collections
+                 if len(c.get_offsets()) and len(c.get_facecolors()))
+    assert filled == int(df["status"].eq("ok").sum())
+    assert hollow == int((~df["status"].eq("ok")).sum())
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "stable" in labels and "unstable / failed" in labels
+
+
+def test_critical_speed_chart_curve_and_reference():
+    computed = pd.DataFrame({"beta": [0.0, 0.1, 0.2], "u_critical": [4.5, 4.8, 5.6],
+                             "omega_critical": [11.0, 14.0, 13.7], "kind": "flutter",
+                             "nodes": 16})
+    reference = pd.DataFrame({"beta": [0.1, 0.5], "u_cf": [4.75, 9.3],
+                              "omega_cf": [14.2, 26.5], "source": ["a", "b"]})
+    fig = plotting.critical_speed_chart(computed, reference, title="u_cf")
+    ax_u, ax_w = fig.axes
+    (line,) = ax_u.get_lines()
+    assert line.get_label() == "computed, N=16" and list(line.get_ydata()) == [4.5, 4.8, 5.6]
+    (points,) = ax_u.collections
+    assert points.get_label() == "reference" and len(points.get_offsets()) == 2
+    assert len(ax_w.get_lines()) == 1
+    # without reference points: the curve alone
+    fig = plotting.critical_speed_chart(computed)
+    assert not fig.axes[0].collections and len(fig.axes[0].get_lines()) == 1
+
+
+def test_volume_history_floors_zeros():
+    t = np.linspace(0.0, 1.0, 20)
+    hist = pd.concat([pd.DataFrame({"scheme": s, "t": t, "volume_error": 1e-15 * t})
+                      for s in SCHEMES], ignore_index=True)
+    (ax,) = plotting.volume_history(hist, "volume").axes
+    assert len(ax.get_lines()) == len(SCHEMES) and ax.get_yscale() == "log"
+    assert ax.get_lines()[0].get_ydata().min() == pytest.approx(1e-17)
+    (ax,) = plotting.volume_history(history_df()).axes  # no volume column
+    assert [t.get_text() for t in ax.texts] == ["not applicable"]
+
+
+def test_tube_charts_on_empty_frames():
+    empty = pd.DataFrame()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for chart in (plotting.apparent_speed_chart, plotting.dt_limit_chart,
+                      plotting.critical_speed_chart, plotting.volume_history):
+            fig = chart(empty)
+            assert isinstance(fig, Figure)
+            fig.savefig(io.BytesIO(), format="png")
+    assert plotting.largest_stable_dt(empty).empty

@@ -1,3 +1,4 @@
+import json
 import math
 import subprocess
 import sys
@@ -6,7 +7,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from vibench._report import fmt_value, markdown_table, write_report
+from vibench import _report
+from vibench._report import (
+    apparent_critical_speed,
+    critical_speed_table,
+    fmt_value,
+    growth_rate_table,
+    largest_stable_table,
+    markdown_table,
+    write_report,
+)
 from vibench._results import ResultStore, cell_id
 
 
@@ -120,3 +130,194 @@ def test_report_module_import_stays_light():
     code = "import sys, vibench._report; print('matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+# --- tube studies: flutter, dt-limit, u_cf(beta), volume ---------------------------------
+
+U_C = 5.0
+
+
+def _flutter_rows():
+    """Two schemes, two dt, growth rates s(u) = k (u - u_app) with a known zero."""
+    rows = []
+    for scheme, u_app in (("spacetime-vi", 5.0), ("diffrax-tsit5", 5.2)):
+        for dt in (1e-3, 2e-3):
+            for u in (0.9 * U_C, 1.1 * U_C):
+                rows.append({"scheme": scheme, "dt": dt, "status": "ok",
+                             "params": json.dumps({"beta": 0.2, "u": u}),
+                             "case_u_critical": U_C, "case_growth_rate_theory": 0.5 * (u - U_C),
+                             "case_growth_rate_measured": 0.4 * (u - u_app)})
+    return pd.DataFrame(rows)
+
+
+def test_apparent_critical_speed_interpolates_zero_crossing():
+    app = apparent_critical_speed(_flutter_rows())
+    assert list(app.columns) == ["scheme", "dt", "u_app", "u_critical", "rel_shift", "sign_ok",
+                                 "note"]
+    assert len(app) == 4
+    got = app.set_index(["scheme", "dt"])
+    assert got.loc[("spacetime-vi", 1e-3), "u_app"] == pytest.approx(5.0)
+    assert got.loc[("diffrax-tsit5", 2e-3), "u_app"] == pytest.approx(5.2)
+    assert got.loc[("diffrax-tsit5", 2e-3), "rel_shift"] == pytest.approx(0.04)
+    assert got["sign_ok"].tolist() == [True] * 4
+    assert (got["u_critical"] == U_C).all()
+
+
+def test_apparent_critical_speed_explicit_numbers_and_sign():
+    rows = pd.DataFrame({"scheme": "s", "dt": 0.01, "status": "ok", "case_u_critical": 2.0,
+                         "params": ['{"u": 1.0}', '{"u": 3.0}'],
+                         "case_growth_rate_measured": [0.1, 0.5]})
+    (row,) = apparent_critical_speed(rows).to_dict("records")
+    # u_app = u1 - s1 (u2 - u1) / (s2 - s1) = 1 - 0.1 * 2 / 0.4 = 0.5
+    assert row["u_app"] == pytest.approx(0.5) and row["rel_shift"] == pytest.approx(-0.75)
+    assert row["sign_ok"] is False  # growth at both speeds
+
+
+def test_apparent_critical_speed_failed_run_keeps_row():
+    rows = _flutter_rows()
+    bad = (rows["scheme"] == "diffrax-tsit5") & (rows["dt"] == 2e-3) & (
+        rows["params"].str.contains('"u": 5.5'))
+    rows.loc[bad, ["status", "case_growth_rate_measured"]] = ["unstable", None]
+    app = apparent_critical_speed(rows).set_index(["scheme", "dt"])
+    assert len(app) == 4
+    failed = app.loc[("diffrax-tsit5", 2e-3)]
+    assert np.isnan(failed["u_app"]) and np.isnan(failed["rel_shift"])
+    assert failed["note"] == "u=5.5: unstable" and failed["sign_ok"] is None
+    assert app.loc[("diffrax-tsit5", 1e-3), "u_app"] == pytest.approx(5.2)
+
+
+def test_apparent_critical_speed_empty_and_single_speed():
+    assert apparent_critical_speed(pd.DataFrame()).empty
+    one = _flutter_rows().iloc[:1]
+    (row,) = apparent_critical_speed(one).to_dict("records")
+    assert np.isnan(row["u_app"]) and row["note"] == "needs runs at two flow speeds"
+
+
+def test_growth_rate_table_sign():
+    rows = _flutter_rows()
+    rows.loc[0, "case_growth_rate_measured"] = 0.1  # below u_c, theory decays: wrong sign
+    rows.loc[1, "case_growth_rate_measured"] = None
+    table = growth_rate_table(rows)
+    assert list(table.columns) == ["scheme", "dt", "u", "theory", "measured", "status", "sign ok"]
+    signs = table.set_index(["scheme", "dt", "u"])["sign ok"]
+    assert signs[("spacetime-vi", 1e-3, 4.5)] is False
+    assert signs[("spacetime-vi", 1e-3, 5.5)] is None
+    assert signs[("spacetime-vi", 2e-3, 5.5)] is True
+
+
+def _dt_limit_rows():
+    rows = []
+    for scheme, limit in (("spacetime-vi", 0.05), ("diffrax-tsit5", 0.01)):
+        for nodes in (8, 16):
+            for dt in (0.1, 0.05, 0.025, 0.0125):
+                rows.append({"scheme": scheme, "nodes": nodes, "dt": dt,
+                             "status": "ok" if dt <= limit * 8 / nodes else "unstable"})
+    return pd.DataFrame(rows)
+
+
+def test_largest_stable_table():
+    table = largest_stable_table(_dt_limit_rows())
+    assert list(table.columns) == ["scheme", "N=8", "N=16"]
+    got = table.set_index("scheme")
+    assert got.loc["spacetime-vi", "N=8"] == 0.05 and got.loc["spacetime-vi", "N=16"] == 0.025
+    assert np.isnan(got.loc["diffrax-tsit5", "N=8"])
+    assert list(largest_stable_table(pd.DataFrame()).columns) == ["scheme"]
+
+
+def test_critical_speed_table_matches_betas():
+    computed = pd.DataFrame({"beta": [0.1, 0.2 + 1e-12, 0.3], "u_critical": [4.8, 5.6, 6.0],
+                             "omega_critical": [14.0, 13.7, 15.0], "kind": "flutter",
+                             "nodes": 16})
+    reference = pd.DataFrame({"beta": [0.1, 0.2, 0.5], "u_cf": [4.75, 5.591, 9.322],
+                              "omega_cf": [14.22, 13.71, 26.5], "source": ["a", "b", "c"]})
+    table = critical_speed_table(computed, reference).set_index("beta")
+    assert len(table) == 3
+    assert table.loc[0.1, "u_cf computed"] == 4.8
+    assert table.loc[0.1, "u_cf rel. error"] == pytest.approx(4.8 / 4.75 - 1)
+    assert table.loc[0.2, "omega_cf computed"] == 13.7  # within 1e-9
+    assert np.isnan(table.loc[0.5, "u_cf computed"]) and pd.isna(table.loc[0.5, "kind"])
+    assert table.loc[0.5, "source"] == "c"
+
+
+def _tube_history(volume=True):
+    t = np.linspace(0.0, 1.0, 20)
+    hist = pd.DataFrame({"t": t, "energy_balance_error": 1e-8 * t})
+    if volume:
+        hist["volume_error"] = 1e-16 * np.sin(t)  # 0 at t = 0
+    return hist
+
+
+def _tube_store(path, stability=True):
+    store = ResultStore(path)
+    for scheme in ("spacetime-vi", "diffrax-tsit5"):
+        _add(store, _tube_history(), study="long", case="cantilever-flutter", scheme=scheme,
+             nodes=16, dt=1e-3, steps=100, status="ok", energy_balance_error=1e-8,
+             volume_error=1e-16)
+    for row in _flutter_rows().to_dict("records"):
+        _add(store, study="flutter", case="cantilever-flutter", nodes=16, steps=100, **row)
+    for row in _dt_limit_rows().to_dict("records"):
+        _add(store, study="dt-limit", case="cantilever-flutter", steps=100, **row)
+    if stability:
+        pd.DataFrame({"beta": [0.0, 0.1, 0.2], "u_critical": [4.48, 4.75, 5.6],
+                      "omega_critical": [11.0, 14.2, 13.7], "kind": "flutter",
+                      "nodes": 16}).to_csv(path / "stability.csv", index=False)
+    return store
+
+
+def test_report_tube_studies_write_figures(tmp_path, monkeypatch):
+    ref = tmp_path / "cantilever_flutter.csv"
+    ref.write_text("beta,u_cf,omega_cf,source\n0.1,4.750,14.22,exact\n0.5,9.322,26.50,exact\n")
+    monkeypatch.setattr(_report, "REFERENCE_PATH", ref)
+    store = _tube_store(tmp_path / "out")
+    written = write_report(store.out_dir)
+    figures = sorted(k for k in written if k.startswith("figures/"))
+    assert figures == ["figures/cantilever-flutter-dt-limit.png",
+                       "figures/cantilever-flutter-energy.png",
+                       "figures/cantilever-flutter-flutter-speed.png",
+                       "figures/cantilever-flutter-volume.png",
+                       "figures/critical-speed-beta.png"]
+    md = written["report.md"].read_text(encoding="utf-8")
+    for text in ("Flutter onset (study `flutter`)", "study `dt-limit`",
+                 "Critical flow speed against mass ratio", "| energy_balance_error |",
+                 "| spacetime-vi | 0.05 | 0.025 |", "| 0.1 | 16 | flutter | 4.75 | 4.75 | 0 |"):
+        assert text in md, text
+    assert "volume_error" in md.split("Long-time runs")[1].split("\n\n")[1]
+    # bisection tries that were unstable are not listed as failed runs
+    assert "Runs that did not succeed" not in md
+    assert md.index("study `flutter`") < md.index("study `dt-limit`")
+
+
+def test_report_tube_studies_without_reference_or_stability(tmp_path, monkeypatch):
+    monkeypatch.setattr(_report, "REFERENCE_PATH", tmp_path / "absent.csv")
+    written = write_report(_tube_store(tmp_path / "a").out_dir)
+    md = written["report.md"].read_text(encoding="utf-8")
+    assert "Reference values: not found." in md and "figures/critical-speed-beta.png" in written
+    written = write_report(_tube_store(tmp_path / "b", stability=False).out_dir)
+    assert "figures/critical-speed-beta.png" not in written
+    assert "Critical flow speed" not in written["report.md"].read_text(encoding="utf-8")
+
+
+def test_report_all_failed_tube_studies(tmp_path):
+    store = ResultStore(tmp_path)
+    for row in _flutter_rows().to_dict("records"):
+        row.update(status="failed", case_growth_rate_measured=None)
+        _add(store, _tube_history(volume=False).iloc[:0], study="flutter",
+             case="cantilever-flutter", **row)
+    for row in _dt_limit_rows().to_dict("records"):
+        _add(store, study="dt-limit", case="cantilever-flutter", **(row | {"status": "failed"}))
+    _add(store, pd.DataFrame({"t": [0.0]}), study="long", case="collapsible-tube",
+         scheme="spacetime-vi", nodes=8, dt=0.1, steps=10, status="failed")
+    written = write_report(tmp_path)
+    assert {"figures/cantilever-flutter-flutter-speed.png",
+            "figures/cantilever-flutter-dt-limit.png",
+            "figures/collapsible-tube-volume.png"} <= set(written)
+    md = written["report.md"].read_text(encoding="utf-8")
+    assert "u=4.5: failed; u=5.5: failed" in md
+
+
+def test_empty_store_with_stability_csv(tmp_path):
+    pd.DataFrame({"beta": [0.1], "u_critical": [4.75], "omega_critical": [14.2],
+                  "kind": "flutter", "nodes": 8}).to_csv(tmp_path / "stability.csv", index=False)
+    written = write_report(tmp_path)
+    assert "No results yet." in written["report.md"].read_text(encoding="utf-8")
+    assert "figures/critical-speed-beta.png" in written

@@ -10,6 +10,19 @@ Studies (the ``study`` column; the report groups by it):
 - ``stability``: stretch3 on both equilibrium branches over a range of inflow
   speeds, started ``1e-9`` off the equilibrium: growth rate measured from the
   run against the 2x2 linearization.
+- ``long`` on the tubes: supported-pipe (closed: energy), cantilever-flutter
+  (open: energy balance) and collapsible-tube (volume) for every scheme.
+- ``flutter``: the cantilever (beta = 0.2) at 0.9 and 1.1 times the critical
+  speed of its own linearization, per scheme and dt: measured growth rates and
+  the apparent critical speed each scheme reports at each dt.
+- ``dt-limit``: the largest stable dt per scheme and node count, by bisection
+  (every try is a row with its status); see ``dt_limit``.
+
+The tube studies run the time-integration setup ``TUBE``: stiffness and rotary
+inertia softer than the cases' verification defaults (whose shear-rotation
+frequency, 1e5, would need dt ~ 1e-5 from every scheme explicit in the
+strains), so the runs are comparable with their own linear theory (the same
+parameters and nodes), not with the Euler-Bernoulli limit.
 """
 
 from __future__ import annotations
@@ -23,6 +36,85 @@ EXPENSIVE = {"diffrax-kvaerno5": 2000}
 SCHEMES = ("spacetime-vi", "symplectic-euler", "diffrax-heun", "diffrax-tsit5",
            "diffrax-dopri5", "diffrax-dopri8", "diffrax-kvaerno5")
 DIFFRAX = tuple(s for s in SCHEMES if s.startswith("diffrax-"))
+
+
+#: time-integration setup of the tube studies (see the module docstring)
+TUBE = (("EA", 3e3), ("GA", 3e3), ("rhoI", 1e-4))
+TUBE_NODES = 12
+FLUTTER_BETA = 0.2
+FLUTTER_DTS = (1e-4, 2.5e-4)
+FLUTTER_T = 1.5
+DT_LIMIT_NODES = (6, 12, 24)
+#: the quick grid's tube cells: one variational scheme, one baseline
+QUICK_TUBE = ("spacetime-vi", "diffrax-tsit5")
+
+
+def flutter_speed(nodes: int = TUBE_NODES, beta: float = FLUTTER_BETA) -> float:
+    """Critical speed of the cantilever's own linearization in the ``TUBE`` setup."""
+    from vibench._runner import make_case
+
+    u_c, _, _ = make_case("cantilever-flutter", nodes, {**dict(TUBE), "beta": beta}).spectrum \
+        .critical()
+    return float(u_c)
+
+
+def tube_cells(quick: bool = False, schemes: tuple[str, ...] = SCHEMES) -> list[Cell]:
+    cells: list[Cell] = []
+    if quick:
+        schemes = tuple(s for s in schemes if s in QUICK_TUBE)
+    nodes = 6 if quick else TUBE_NODES
+    steps = 200 if quick else 10_000
+    for s in schemes:
+        k = min(steps, EXPENSIVE.get(s, steps) // 2)
+        cells.append(Cell("supported-pipe", s, nodes=nodes, dt=1e-4, steps=k, study="long",
+                          params=TUBE + (("amplitude", 0.05),)))
+        cells.append(Cell("cantilever-flutter", s, nodes=nodes, dt=1e-4, steps=k, study="long",
+                          params=TUBE + (("amplitude", 0.05),)))
+        cells.append(Cell("collapsible-tube", s, nodes=nodes, steps=k, study="long"))
+        if quick:
+            cells = [c for c in cells if c.case == "cantilever-flutter"]
+    u_c = flutter_speed(nodes)
+    flutter_schemes = schemes[:1] if quick else schemes
+    dts = FLUTTER_DTS[:1] if quick else FLUTTER_DTS
+    horizon = 0.1 if quick else FLUTTER_T
+    for s in flutter_schemes:
+        if s in EXPENSIVE:
+            continue
+        for dt in dts:
+            for factor in (0.9, 1.1):
+                u = round(factor * u_c, 6)
+                cells.append(Cell("cantilever-flutter", s, nodes=nodes, dt=dt,
+                                  steps=int(round(horizon / dt)), study="flutter",
+                                  params=TUBE + (("beta", FLUTTER_BETA), ("u", u))))
+    return cells
+
+
+def dt_limit(run, scheme: str, nodes: int, steps: int = 400, tries: int = 10) -> list[Cell]:
+    """Bisection for the largest stable dt; ``run(cell) -> status``.  Returns every try.
+
+    Doubling from dt = 1e-4 brackets the limit, then geometric bisection to a
+    factor 2^(1/4).  A try is stable when ``steps`` steps stay finite and below
+    the runner's blow-up bound, at half the critical flow speed.
+    """
+    u = round(0.5 * flutter_speed(TUBE_NODES), 6)
+    out, lo, hi, dt = [], None, None, 1e-4
+    for _ in range(tries):
+        cell = Cell("cantilever-flutter", scheme, nodes=nodes, dt=dt, steps=steps,
+                    study="dt-limit", frames=11, params=TUBE + (("u", u),))
+        out.append(cell)
+        if run(cell) == "ok":
+            lo = dt
+        else:
+            hi = dt
+        if hi is None:
+            dt *= 2.0
+        elif lo is None:
+            dt *= 0.5
+        elif hi / lo > 2 ** 0.25 * 1.0001:
+            dt = (lo * hi) ** 0.5
+        else:
+            break
+    return out
 
 
 def grid(quick: bool = False, schemes: tuple[str, ...] = SCHEMES) -> list[Cell]:
@@ -62,4 +154,4 @@ def grid(quick: bool = False, schemes: tuple[str, ...] = SCHEMES) -> list[Cell]:
                 cells.append(Cell("stretch3", s, steps=500 if quick else None,
                                   params=(("branch", branch), ("perturb", 1e-9), ("u0", u0)),
                                   study="stability"))
-    return cells
+    return cells + tube_cells(quick, schemes)

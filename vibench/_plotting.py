@@ -14,7 +14,7 @@ import os
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
-from matplotlib.ticker import LogFormatter
+from matplotlib.ticker import LogFormatter, NullLocator
 
 from vibench._results import atomic_write_bytes
 
@@ -196,6 +196,7 @@ def _history_panel(ax, hist: pd.DataFrame, column: str, ylabel: str) -> None:
 _HISTORY_LABELS = {
     "energy_error": "|E(t) - E(0)| / |E(0)|",
     "energy_balance_error": "|E(t) - E(0) - ∫P dt| / energy scale",
+    "volume_error": "|volume / constraint residual|",
 }
 
 
@@ -206,6 +207,11 @@ def energy_history(hist: pd.DataFrame, title: str | None = None,
     _history_panel(ax, hist, column, _HISTORY_LABELS.get(column, f"|{column}|"))
     _legend(ax)
     return _finish(fig, [ax], title)
+
+
+def volume_history(hist: pd.DataFrame, title: str | None = None) -> Figure:
+    """|volume error| against time per scheme (zeros clipped to 1e-17)."""
+    return energy_history(hist, title, column="volume_error")
 
 
 def momentum_history(hist: pd.DataFrame, title: str | None = None) -> Figure:
@@ -311,6 +317,115 @@ def equilibria_chart(df: pd.DataFrame, title: str | None = None) -> Figure:
     _legend(ax_x)
     _legend(ax_g)
     return _finish(fig, [ax_x, ax_g], title)
+
+
+def apparent_speed_chart(app: pd.DataFrame, title: str | None = None) -> Figure:
+    """Apparent critical speed u_app against dt per scheme, theory u_critical as a line.
+
+    ``app`` has the columns of ``vibench._report.apparent_critical_speed``; pairs
+    without a u_app (a run not ok) are counted in the legend.
+    """
+    fig, (ax,) = _new_figure()
+    dt, u = _num(app, "dt"), _num(app, "u_app")
+    good = _positive(dt) & np.isfinite(u)
+    for scheme in _schemes(app):
+        mine = app["scheme"].astype(object).eq(scheme)
+        order = np.argsort(dt[mine & good].to_numpy(), kind="stable")
+        missing = int((mine & ~good).sum())
+        ax.plot(dt[mine & good].to_numpy()[order], u[mine & good].to_numpy()[order],
+                color=scheme_color(scheme), marker=scheme_marker(scheme),
+                label=scheme + (f" ({missing} without u_app)" if missing else ""))
+    crit = np.unique(_num(app, "u_critical").dropna())
+    for k, value in enumerate(crit):
+        ax.axhline(value, color="k", ls="--", lw=1, label="_theory" if k else "linear theory")
+    ax.set_xscale("log")
+    if not good.any():
+        _note(ax, "no apparent critical speed (needs both flow speeds ok)")
+        # Nothing positive to autoscale a log axis on (the theory line spans axes coordinates).
+        span = dt[_positive(dt)]
+        ax.set_xlim((span.min() / 2, span.max() * 2) if len(span) else (1e-4, 1e-1))
+    ax.set_xlabel("time step dt")
+    ax.set_ylabel("apparent critical speed u_app")
+    _legend(ax)
+    return _finish(fig, [ax], title)
+
+
+def dt_tries(df: pd.DataFrame) -> pd.DataFrame:
+    """The dt tries with a positive node count and dt: scheme, nodes, dt, ok (status 'ok')."""
+    pts = pd.DataFrame({
+        "scheme": df["scheme"].astype(str) if "scheme" in df.columns else "?",
+        "nodes": _num(df, "nodes"), "dt": _num(df, "dt"), "ok": _is_ok(df),
+    }, index=df.index)
+    return pts[_positive(pts["nodes"], pts["dt"])].sort_values(["scheme", "nodes", "dt"])
+
+
+def largest_stable_dt(df: pd.DataFrame) -> pd.DataFrame:
+    """Largest stable dt per (scheme, nodes); NaN where no try was stable."""
+    pts = dt_tries(df)
+    pts = pts.assign(dt=pts["dt"].where(pts["ok"]))
+    return pts.groupby(["scheme", "nodes"], sort=True)["dt"].max().reset_index()
+
+
+def dt_limit_chart(df: pd.DataFrame, title: str | None = None) -> Figure:
+    """Every dt try against nodes (filled: stable, hollow: not), and the largest stable dt."""
+    fig, (ax,) = _new_figure()
+    pts, best = dt_tries(df), largest_stable_dt(df).dropna()
+    for scheme, g in pts.groupby("scheme", sort=True):
+        color, marker = scheme_color(scheme), scheme_marker(scheme)
+        line = best[best["scheme"] == scheme]
+        ax.plot(line["nodes"], line["dt"], color=color, marker=marker, label=scheme)
+        ok, bad = g[g["ok"]], g[~g["ok"]]
+        ax.scatter(ok["nodes"], ok["dt"], color=color, marker=marker, s=22, zorder=3)
+        ax.scatter(bad["nodes"], bad["dt"], facecolors="none", edgecolors=color, marker=marker,
+                   s=22, zorder=3)
+    if pts.empty:
+        _note(ax, "no dt tries")
+    else:
+        ax.scatter([], [], color="0.3", label="stable")
+        ax.scatter([], [], facecolors="none", edgecolors="0.3", label="unstable / failed")
+    ax.set_xscale("log", base=2)
+    ax.set_yscale("log")
+    nodes = np.unique(pts["nodes"])
+    ax.set_xticks(nodes, labels=[f"{n:g}" for n in nodes])
+    ax.xaxis.set_minor_locator(NullLocator())
+    ax.set_xlabel("nodes")
+    ax.set_ylabel("time step dt")
+    _legend(ax)
+    return _finish(fig, [ax], title)
+
+
+def _critical_panel(ax, computed: pd.DataFrame, reference: pd.DataFrame, col: str,
+                    ref_col: str, ylabel: str) -> None:
+    beta, value = _num(computed, "beta"), _num(computed, col)
+    good = np.isfinite(beta) & np.isfinite(value)
+    nodes = _num(computed, "nodes")
+    for k, n in enumerate(pd.unique(nodes[good])):
+        mine = good & ((nodes == n) | (np.isnan(n) & nodes.isna()))
+        order = np.argsort(beta[mine].to_numpy(), kind="stable")
+        color, ls = _BRANCH_STYLES[k % len(_BRANCH_STYLES)]
+        ax.plot(beta[mine].to_numpy()[order], value[mine].to_numpy()[order], color=color,
+                ls=ls, marker="o", ms=3, label="computed" + ("" if np.isnan(n) else f", N={n:g}"))
+    rb, rv = _num(reference, "beta"), _num(reference, ref_col)
+    shown = np.isfinite(rb) & np.isfinite(rv)
+    if shown.any():
+        ax.scatter(rb[shown], rv[shown], marker="*", s=90, color="#d62728", zorder=4,
+                   label="reference")
+    if not (good.any() or shown.any()):
+        _blank(ax, "no data")
+    ax.set_xlabel("mass ratio beta")
+    ax.set_ylabel(ylabel)
+
+
+def critical_speed_chart(computed: pd.DataFrame, reference: pd.DataFrame | None = None,
+                         title: str | None = None) -> Figure:
+    """u_cf(beta) and omega_cf(beta): computed curves per node count, reference points."""
+    reference = pd.DataFrame() if reference is None else reference
+    fig, axes = _new_figure(ncols=2, width=10.0, height=4.0)
+    _critical_panel(axes[0], computed, reference, "u_critical", "u_cf", "critical speed u_cf")
+    _critical_panel(axes[1], computed, reference, "omega_critical", "omega_cf",
+                    "frequency at onset omega_cf")
+    _legend(axes[1] if axes[1].get_legend_handles_labels()[0] else axes[0])
+    return _finish(fig, axes, title)
 
 
 def save_png(fig: Figure, path: str | os.PathLike, dpi: int = 90) -> None:

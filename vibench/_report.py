@@ -13,6 +13,7 @@ import html
 import json
 import math
 import re
+import warnings
 from dataclasses import dataclass
 from numbers import Integral, Real
 from pathlib import Path
@@ -35,8 +36,14 @@ LONG_COLUMNS = [
 CONVERGENCE_COLUMNS = [
     "scheme", "nodes", "dt", "rtol", "status", "error_vs_reference", "wall_time_s", "num_steps",
 ]
-STUDY_ORDER = {"long": 0, "convergence": 1, "stability": 2}  # then other studies by name
+STUDY_ORDER = {"long": 0, "convergence": 1, "stability": 2, "flutter": 3, "dt-limit": 4}
 FAILURE_COLUMNS = ["study", "scheme", "nodes", "dt", "steps", "status", "reason", "failed_step"]
+TUBE_CASES = ("cantilever-flutter", "supported-pipe", "collapsible-tube")
+APPARENT_COLUMNS = ["scheme", "dt", "u_app", "u_critical", "rel_shift", "sign_ok", "note"]
+#: u_cf(beta) of the clamped-free pipe from the literature (columns beta,u_cf,omega_cf,source)
+REFERENCE_PATH = (Path(__file__).resolve().parents[2] / "shared" / "reference"
+                  / "cantilever_flutter.csv")
+BETA_MATCH = 1e-9  # a computed beta stands for a reference beta within this distance
 
 
 @dataclass(frozen=True)
@@ -137,6 +144,165 @@ def _has_values(df: pd.DataFrame, col: str) -> bool:
     return col in df.columns and pd.to_numeric(df[col], errors="coerce").notna().any()
 
 
+def _floats(df: pd.DataFrame, col: str) -> pd.Series:
+    """Column as floats; a missing column reads as all-NaN."""
+    if col not in df.columns:
+        return pd.Series(math.nan, index=df.index, dtype=float)
+    return pd.to_numeric(df[col], errors="coerce").astype(float)
+
+
+def _param(params: Any, key: str) -> float:
+    """One number from a row's ``params`` (a JSON string or a dict); NaN when absent."""
+    if isinstance(params, str):
+        try:
+            params = json.loads(params)
+        except ValueError:
+            return math.nan
+    try:
+        return float(params[key]) if isinstance(params, dict) else math.nan
+    except (KeyError, TypeError, ValueError):
+        return math.nan
+
+
+def flow_speed(rows: pd.DataFrame) -> pd.Series:
+    """The flow speed u of each row: from ``params``, else from the ``case_u`` column."""
+    u = pd.Series([_param(p, "u") for p in rows.get("params", [None] * len(rows))],
+                  index=rows.index, dtype=float)
+    return u.fillna(_floats(rows, "case_u"))
+
+
+def _status(value: Any) -> str:
+    return value if isinstance(value, str) else "no status"
+
+
+def _crossing(scheme: str, dt: float, g: pd.DataFrame) -> dict:
+    """The apparent critical speed of one (scheme, dt) from its lowest and highest u."""
+    crit = g["u_critical"].dropna()
+    row = {"scheme": scheme, "dt": dt, "u_app": math.nan,
+           "u_critical": crit.iloc[0] if len(crit) else math.nan, "rel_shift": math.nan,
+           "sign_ok": None, "note": ""}
+    g = g.sort_values("u", kind="stable")
+    bad = [f"u={fmt_value(u)}: {_status(st)}" for u, st in zip(g["u"], g["status"], strict=True)
+           if st != "ok"]
+    if bad:
+        return row | {"note": "; ".join(bad)}
+    g = g[g["u"].notna()]
+    if g["u"].nunique() < 2:
+        return row | {"note": "needs runs at two flow speeds"}
+    lo, hi = g.iloc[0], g.iloc[-1]
+    (u1, s1), (u2, s2) = (lo["u"], lo["s"]), (hi["u"], hi["s"])
+    if not (math.isfinite(s1) and math.isfinite(s2)):
+        return row | {"note": "growth rate not measured"}
+    row["sign_ok"] = bool(s1 < 0 < s2)
+    if s1 == s2:
+        return row | {"note": "equal growth rates"}
+    row["u_app"] = u1 - s1 * (u2 - u1) / (s2 - s1)
+    if math.isfinite(row["u_critical"]) and row["u_critical"] != 0:
+        row["rel_shift"] = row["u_app"] / row["u_critical"] - 1
+    return row
+
+
+def apparent_critical_speed(rows: pd.DataFrame) -> pd.DataFrame:
+    """Apparent critical speed per (scheme, dt): the zero in u of the measured growth rate.
+
+    Linear interpolation between the lowest (u1) and highest (u2) flow speed run with
+    that scheme and dt: ``u_app = u1 - s1 (u2 - u1) / (s2 - s1)``; ``rel_shift`` is
+    ``u_app / u_critical - 1`` against the linear theory, ``sign_ok`` whether the
+    measured growth is negative at u1 and positive at u2.  A pair with a run that is
+    not ok keeps its row, with u_app NaN and the status in ``note``.
+    """
+    if rows.empty or "scheme" not in rows.columns:
+        return pd.DataFrame(columns=APPARENT_COLUMNS)
+    pts = pd.DataFrame({
+        "scheme": rows["scheme"].astype(str), "dt": _floats(rows, "dt"), "u": flow_speed(rows),
+        "s": _floats(rows, "case_growth_rate_measured"),
+        "u_critical": _floats(rows, "case_u_critical"),
+        "status": rows["status"] if "status" in rows.columns else None,
+    }, index=rows.index)
+    out = [_crossing(scheme, dt, g)
+           for (scheme, dt), g in pts.groupby(["scheme", "dt"], sort=True, dropna=False)]
+    return pd.DataFrame(out, columns=APPARENT_COLUMNS)
+
+
+def growth_rate_table(rows: pd.DataFrame) -> pd.DataFrame:
+    """Theory against measured growth rate per run; sign ok: both have the same sign."""
+    out = pd.DataFrame({
+        "scheme": rows["scheme"] if "scheme" in rows.columns else None,
+        "dt": _floats(rows, "dt"), "u": flow_speed(rows),
+        "theory": _floats(rows, "case_growth_rate_theory"),
+        "measured": _floats(rows, "case_growth_rate_measured"),
+        "status": rows["status"] if "status" in rows.columns else None,
+    }, index=rows.index)
+    both = out["theory"].notna() & out["measured"].notna()
+    same = pd.Series(out["theory"].to_numpy() * out["measured"].to_numpy() > 0, index=out.index)
+    out["sign ok"] = same.astype(object).where(both, None)
+    return out.sort_values(["scheme", "dt", "u"], kind="stable").reset_index(drop=True)
+
+
+def largest_stable_table(rows: pd.DataFrame) -> pd.DataFrame:
+    """Largest stable dt per scheme (rows) and node count (columns ``N=<nodes>``)."""
+    from vibench._plotting import largest_stable_dt
+
+    best = largest_stable_dt(rows)
+    if best.empty:
+        return pd.DataFrame(columns=["scheme"])
+    wide = best.pivot(index="scheme", columns="nodes", values="dt")
+    wide.columns = [f"N={fmt_value(n)}" for n in wide.columns]
+    return wide.reset_index()
+
+
+def _read_csv(path: Path) -> pd.DataFrame | None:
+    """A CSV table, or None when it is absent or unreadable (with a warning)."""
+    if not path.is_file():
+        return None
+    try:
+        return pd.read_csv(path)
+    except (OSError, ValueError, pd.errors.ParserError) as err:
+        warnings.warn(f"ignoring unreadable table {path}: {err}", stacklevel=2)
+        return None
+
+
+def _at_beta(curve: pd.DataFrame, beta: float) -> pd.Series | None:
+    """The computed row at ``beta`` (nearest, within BETA_MATCH), else None."""
+    if curve.empty or not math.isfinite(beta):
+        return None
+    dist = (curve["beta"] - beta).abs()
+    return curve.loc[dist.idxmin()] if dist.min() <= BETA_MATCH else None
+
+
+def _rel(computed: float, reference: float) -> float:
+    if not math.isfinite(reference) or reference == 0:
+        return math.nan
+    return (computed - reference) / reference
+
+
+def critical_speed_table(computed: pd.DataFrame, reference: pd.DataFrame) -> pd.DataFrame:
+    """Reference u_cf and omega_cf against the computed values, per reference beta and nodes.
+
+    Computed values are taken at the nearest beta of ``stability.csv`` when it matches
+    within BETA_MATCH, else left blank; rel. error = (computed - reference) / reference.
+    """
+    curve = pd.DataFrame({"beta": _floats(computed, "beta"), "nodes": _floats(computed, "nodes"),
+                          "u": _floats(computed, "u_critical"),
+                          "w": _floats(computed, "omega_critical"),
+                          "kind": computed.get("kind", pd.Series(None, index=computed.index))})
+    curve = curve[curve["beta"].notna()]
+    groups = list(curve.groupby("nodes", sort=True, dropna=False)) or [(math.nan, curve)]
+    out = []
+    for _, ref in reference.iterrows():
+        beta, u_ref, w_ref = (_param(ref.to_dict(), k) for k in ("beta", "u_cf", "omega_cf"))
+        for nodes, g in groups:
+            hit = _at_beta(g, beta)
+            u, w = (math.nan, math.nan) if hit is None else (hit["u"], hit["w"])
+            out.append({"beta": beta, "nodes": nodes,
+                        "kind": None if hit is None else hit["kind"],
+                        "u_cf reference": u_ref, "u_cf computed": u,
+                        "u_cf rel. error": _rel(u, u_ref), "omega_cf reference": w_ref,
+                        "omega_cf computed": w, "omega_cf rel. error": _rel(w, w_ref),
+                        "source": ref.get("source")})
+    return pd.DataFrame(out)
+
+
 def order_table(df: pd.DataFrame) -> pd.DataFrame:
     """Declared order and least-squares observed order per scheme (ok, fixed-step rows)."""
     from vibench._plotting import convergence_points, ls_slope
@@ -196,6 +362,13 @@ def long_blocks(store: ResultStore, case: str, rows: pd.DataFrame) -> list:
         energy_col = "energy_balance_error"  # open systems: the balance is what is conserved
     blocks.append(Image(f"{_slug(case)}-energy", f"{case}: energy error over time",
                         plots.energy_history(hist, f"{case}: energy", column=energy_col)))
+    if energy_col != "energy_balance_error" and _has_values(hist, "energy_balance_error"):
+        blocks.append(Image(f"{_slug(case)}-energy-balance", f"{case}: energy balance over time",
+                            plots.energy_history(hist, f"{case}: energy balance",
+                                                 column="energy_balance_error")))
+    if case in TUBE_CASES or _has_values(hist, "volume_error"):
+        blocks.append(Image(f"{_slug(case)}-volume", f"{case}: volume error over time",
+                            plots.volume_history(hist, f"{case}: volume")))
     if _has_values(hist, "momentum_error") or _has_values(hist, "angular_momentum_error"):
         blocks.append(Image(f"{_slug(case)}-momentum", f"{case}: momentum errors over time",
                             plots.momentum_history(hist, f"{case}: momenta")))
@@ -231,6 +404,55 @@ def stability_blocks(case: str, rows: pd.DataFrame) -> list:
     ]
 
 
+def flutter_blocks(case: str, rows: pd.DataFrame) -> list:
+    """Study `flutter`: growth rates either side of u_critical and the apparent u_cf per dt."""
+    from vibench import _plotting as plots
+
+    app = apparent_critical_speed(rows)
+    return [
+        Heading("Flutter onset (study `flutter`)", 3),
+        Image(f"{_slug(case)}-flutter-speed", f"{case}: apparent u_cf against dt",
+              plots.apparent_speed_chart(app, f"{case}: apparent u_cf vs dt")),
+        Para("Apparent critical speed: zero of the measured growth rate, linearly "
+             "interpolated in u between the runs at 0.9 and 1.1 u_critical; rel_shift = "
+             "u_app / u_critical - 1; sign_ok: decay below and growth above."),
+        Table(app),
+        Table(growth_rate_table(rows)),
+    ]
+
+
+def dt_limit_blocks(case: str, rows: pd.DataFrame) -> list:
+    """Study `dt-limit`: every bisection try on dt, and the largest stable dt per node count."""
+    from vibench import _plotting as plots
+
+    return [
+        Heading("Largest stable time step (study `dt-limit`)", 3),
+        Image(f"{_slug(case)}-dt-limit", f"{case}: dt-stability map",
+              plots.dt_limit_chart(rows, f"{case}: dt-stability map")),
+        Para("Largest stable dt found by bisection, per scheme and number of nodes "
+             "(unstable and failed tries are part of the bisection, shown hollow above)."),
+        Table(largest_stable_table(rows)),
+    ]
+
+
+def critical_speed_blocks(out_dir: Path, reference_path: Path | None = None) -> list:
+    """u_cf(beta) from ``stability.csv`` against the reference values; [] without the file."""
+    computed = _read_csv(Path(out_dir) / "stability.csv")
+    if computed is None:
+        return []
+    from vibench import _plotting as plots
+
+    reference = _read_csv(REFERENCE_PATH if reference_path is None else Path(reference_path))
+    blocks: list = [
+        Heading("Critical flow speed against mass ratio (`stability.csv`)"),
+        Image("critical-speed-beta", "critical flow speed u_cf(beta)",
+              plots.critical_speed_chart(computed, reference, "cantilever-flutter: u_cf(beta)")),
+    ]
+    if reference is None:
+        return blocks + [Para("Reference values: not found.")]
+    return blocks + [Table(critical_speed_table(computed, reference))]
+
+
 def plain_blocks(study: str, rows: pd.DataFrame) -> list:
     skip = {"cell_id", "case", "study", "params"}
     cols = [c for c in rows.columns if c not in skip and rows[c].notna().any()]
@@ -244,10 +466,14 @@ def failure_blocks(rows: pd.DataFrame) -> list:
     return [Heading("Runs that did not succeed", 3), Table(_present(bad, FAILURE_COLUMNS))]
 
 
+def _study_key(study: Any) -> tuple[int, str]:
+    return STUDY_ORDER.get(study, len(STUDY_ORDER)), str(study)
+
+
 def case_blocks(store: ResultStore, case: str, rows: pd.DataFrame) -> list:
     blocks: list = [Heading(f"Case `{case}`")]
     studies = rows["study"].astype(object).fillna("(none)")
-    for study in sorted(studies.unique(), key=lambda s: (STUDY_ORDER.get(s, 3), str(s))):
+    for study in sorted(studies.unique(), key=_study_key):
         mine = rows[studies == study]
         if study == "long":
             blocks += long_blocks(store, case, mine)
@@ -255,9 +481,14 @@ def case_blocks(store: ResultStore, case: str, rows: pd.DataFrame) -> list:
             blocks += convergence_blocks(case, mine)
         elif study == "stability" and case == "stretch3":
             blocks += stability_blocks(case, mine)
+        elif study == "flutter":
+            blocks += flutter_blocks(case, mine)
+        elif study == "dt-limit":
+            blocks += dt_limit_blocks(case, mine)
         else:
             blocks += plain_blocks(str(study), mine)
-    return blocks + failure_blocks(rows)
+    # Unstable dt-limit tries are bisection outcomes, not failed runs.
+    return blocks + failure_blocks(rows[studies != "dt-limit"])
 
 
 def report_blocks(store: ResultStore) -> list:
@@ -266,11 +497,12 @@ def report_blocks(store: ResultStore) -> list:
     blocks += [Heading("Timing"), Para(TIMING_NOTE)]
     table = store.table()
     if table.empty:
-        return blocks + [Heading("Results"), Para("No results yet.")]
-    cases = table["case"].astype(object).fillna("(no case)")
-    for case in sorted(cases.unique(), key=str):
-        blocks += case_blocks(store, str(case), table[cases == case].reset_index(drop=True))
-    return blocks
+        blocks += [Heading("Results"), Para("No results yet.")]
+    else:
+        cases = table["case"].astype(object).fillna("(no case)")
+        for case in sorted(cases.unique(), key=str):
+            blocks += case_blocks(store, str(case), table[cases == case].reset_index(drop=True))
+    return blocks + critical_speed_blocks(store.out_dir)
 
 
 # --- rendering ------------------------------------------------------------------------------
