@@ -370,14 +370,17 @@ def dt_limit_chart(df: pd.DataFrame, title: str | None = None) -> Figure:
     """Every dt try against nodes (filled: stable, hollow: not), and the largest stable dt."""
     fig, (ax,) = _new_figure()
     pts, best = dt_tries(df), largest_stable_dt(df).dropna()
-    for scheme, g in pts.groupby("scheme", sort=True):
+    groups = list(pts.groupby("scheme", sort=True))
+    for k, (scheme, g) in enumerate(groups):
         color, marker = scheme_color(scheme), scheme_marker(scheme)
+        # Schemes usually try the same dt: shift each a little along the log2 axis.
+        shift = 2.0 ** (0.05 * (k - (len(groups) - 1) / 2))
         line = best[best["scheme"] == scheme]
-        ax.plot(line["nodes"], line["dt"], color=color, marker=marker, label=scheme)
+        ax.plot(line["nodes"] * shift, line["dt"], color=color, marker=marker, label=scheme)
         ok, bad = g[g["ok"]], g[~g["ok"]]
-        ax.scatter(ok["nodes"], ok["dt"], color=color, marker=marker, s=22, zorder=3)
-        ax.scatter(bad["nodes"], bad["dt"], facecolors="none", edgecolors=color, marker=marker,
-                   s=22, zorder=3)
+        ax.scatter(ok["nodes"] * shift, ok["dt"], color=color, marker=marker, s=22, zorder=3)
+        ax.scatter(bad["nodes"] * shift, bad["dt"], facecolors="none", edgecolors=color,
+                   marker=marker, s=22, zorder=3)
     if pts.empty:
         _note(ax, "no dt tries")
     else:
