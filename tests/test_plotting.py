@@ -82,6 +82,18 @@ def test_work_precision_one_line_per_scheme():
     assert ax.get_ylabel() == "max error vs reference"
 
 
+def test_work_precision_splits_fixed_and_adaptive_series():
+    df = convergence_df()
+    tsit = df.index[df["scheme"] == "diffrax-tsit5"][:2]
+    df["rtol"] = np.nan
+    df.loc[tsit, "rtol"] = [1e-4, 1e-8]
+    lines = plotting.work_precision(df).axes[0].get_lines()
+    labels = [ln.get_label() for ln in lines]
+    assert "diffrax-tsit5, fixed" in labels and "diffrax-tsit5, adaptive" in labels
+    adaptive = lines[labels.index("diffrax-tsit5, adaptive")]
+    assert len(adaptive.get_xdata()) == 2 and adaptive.get_linestyle() == "--"
+
+
 def test_work_precision_notes_failed_cells():
     df = convergence_df()
     df.loc[[0, 1], "status"] = "unstable"

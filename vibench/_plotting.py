@@ -150,14 +150,23 @@ def work_precision(df: pd.DataFrame, title: str | None = None) -> Figure:
     wall, err, dt = _num(df, "wall_time_s"), _num(df, "error_vs_reference"), _num(df, "dt")
     good = _is_ok(df) & _positive(wall, err)
     drew_failed = False
+    adaptive = _num(df, "rtol").notna() if "rtol" in df else pd.Series(False, index=df.index)
     for scheme in _schemes(df):
         mine = df["scheme"].astype(object).eq(scheme)
-        order = np.argsort(dt[mine & good].to_numpy(), kind="stable")
-        x, y = wall[mine & good].to_numpy()[order], err[mine & good].to_numpy()[order]
         bad = mine & ~_is_ok(df)
         label = scheme + (f" ({int(bad.sum())} unstable/failed)" if bad.any() else "")
         style = dict(color=scheme_color(scheme), marker=scheme_marker(scheme))
-        ax.plot(x, y, label=label, **style)
+        # fixed steps (solid, ordered by dt) and adaptive runs (dashed, ordered by
+        # tolerance) are separate series: one line through both would zigzag
+        for kind, sel, key, ls in (("fixed", mine & good & ~adaptive, dt, "-"),
+                                   ("adaptive", mine & good & adaptive, _num(df, "rtol"), "--")):
+            if not sel.any():
+                continue
+            order = np.argsort(-key[sel].to_numpy(), kind="stable")
+            x, y = wall[sel].to_numpy()[order], err[sel].to_numpy()[order]
+            both = (mine & good & adaptive).any() and (mine & good & ~adaptive).any()
+            ax.plot(x, y, ls=ls, label=label + (f", {kind}" if both else ""), **style)
+            label = scheme
         # Failed cells have no error, so mark their wall time as hollow markers on the top edge.
         xb = wall[bad & _positive(wall)].to_numpy()
         if xb.size:
