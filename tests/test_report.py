@@ -287,11 +287,12 @@ def test_report_tube_studies_write_figures(tmp_path, monkeypatch):
     assert md.index("study `flutter`") < md.index("study `dt-limit`")
 
 
-def test_report_tube_studies_without_reference_or_stability(tmp_path, monkeypatch):
+def test_report_tube_studies_without_reference_file_or_stability(tmp_path, monkeypatch):
+    # without the shared file the report uses the values copied from it
     monkeypatch.setattr(_report, "REFERENCE_PATH", tmp_path / "absent.csv")
     written = write_report(_tube_store(tmp_path / "a").out_dir)
     md = written["report.md"].read_text(encoding="utf-8")
-    assert "Reference values: not found." in md and "figures/critical-speed-beta.png" in written
+    assert "copy in vibench/_references.py" in md and "figures/critical-speed-beta.png" in written
     written = write_report(_tube_store(tmp_path / "b", stability=False).out_dir)
     assert "figures/critical-speed-beta.png" not in written
     assert "Critical flow speed" not in written["report.md"].read_text(encoding="utf-8")

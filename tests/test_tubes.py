@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import csv
 import json
-import pathlib
 
 import jax
 import jax.numpy as jnp
@@ -13,18 +11,15 @@ import pytest
 
 from cases.tubes import CantileverFlutter, CollapsibleTube, SupportedPipe
 from vibench import cli
+from vibench._references import cantilever_flutter
 from vibench._runner import Cell, run_cell
 
-REFERENCE = pathlib.Path(__file__).resolve().parents[2] / "shared" / "reference"
 CANTILEVER_OMEGA = np.array([3.51601527, 22.03449156, 61.69721441])
 
 
 def _flutter_reference():
-    path = REFERENCE / "cantilever_flutter.csv"
-    if not path.exists():  # the values of physics.md sec. 8, the same source
-        return [(0.0, 4.478), (0.1, 4.750), (0.2, 5.591), (0.5, 9.322), (0.8, 13.493)]
-    with path.open() as f:
-        return [(float(r["beta"]), float(r["u_cf"])) for r in csv.DictReader(f)]
+    ref = cantilever_flutter()  # shared/reference/cantilever_flutter.csv, or its copy
+    return list(zip(ref["beta"], ref["u_cf"], strict=True))
 
 
 def _stability(capsys, *args):

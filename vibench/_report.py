@@ -441,15 +441,15 @@ def critical_speed_blocks(out_dir: Path, reference_path: Path | None = None) -> 
     if computed is None:
         return []
     from vibench import _plotting as plots
+    from vibench._references import cantilever_flutter
 
-    reference = _read_csv(REFERENCE_PATH if reference_path is None else Path(reference_path))
+    # the shared reference file, else the numbers copied from it
+    reference = cantilever_flutter(REFERENCE_PATH if reference_path is None else reference_path)
     blocks: list = [
         Heading("Critical flow speed against mass ratio (`stability.csv`)"),
         Image("critical-speed-beta", "critical flow speed u_cf(beta)",
               plots.critical_speed_chart(computed, reference, "cantilever-flutter: u_cf(beta)")),
     ]
-    if reference is None:
-        return blocks + [Para("Reference values: not found.")]
     return blocks + [Table(critical_speed_table(computed, reference))]
 
 
