@@ -65,14 +65,18 @@ def tube_cells(quick: bool = False, schemes: tuple[str, ...] = SCHEMES) -> list[
     nodes = 6 if quick else TUBE_NODES
     steps = 200 if quick else 10_000
     for s in schemes:
-        k = min(steps, EXPENSIVE.get(s, steps) // 2)
-        cells.append(Cell("supported-pipe", s, nodes=nodes, dt=1e-4, steps=k, study="long",
-                          params=TUBE + (("amplitude", 0.05),)))
-        cells.append(Cell("cantilever-flutter", s, nodes=nodes, dt=1e-4, steps=k, study="long",
-                          params=TUBE + (("amplitude", 0.05),)))
-        cells.append(Cell("collapsible-tube", s, nodes=nodes, steps=k, study="long"))
-        if quick:
-            cells = [c for c in cells if c.case == "cantilever-flutter"]
+        if s in EXPENSIVE:
+            # ~25 ms per step and ~20 s to compile on the constrained tube (dense
+            # Newton inside five implicit stages): its volume drift only
+            cells.append(Cell("collapsible-tube", s, nodes=nodes, steps=300, study="long"))
+            continue
+        for case in ("supported-pipe", "cantilever-flutter"):
+            if quick and case == "supported-pipe":
+                continue
+            cells.append(Cell(case, s, nodes=nodes, dt=1e-4, steps=steps, study="long",
+                              params=TUBE + (("amplitude", 0.05),)))
+        if not quick:
+            cells.append(Cell("collapsible-tube", s, nodes=nodes, steps=steps, study="long"))
     u_c = flutter_speed(nodes)
     flutter_schemes = schemes[:1] if quick else schemes
     dts = FLUTTER_DTS[:1] if quick else FLUTTER_DTS
@@ -142,7 +146,9 @@ def grid(quick: bool = False, schemes: tuple[str, ...] = SCHEMES) -> list[Cell]:
         # ~2 minutes per point below 1e-6: minutes for one point either way
         cut = {"diffrax-heun": 3, "diffrax-kvaerno5": 2}.get(s, len(tols))
         for tol in tols if quick else tols[:cut]:
-            repeats = 1 if quick or s in EXPENSIVE else 3
+            # Heun at 1e-8 takes ~20 s per run: timed once
+            slow = s in EXPENSIVE or (s == "diffrax-heun" and tol < 1e-7)
+            repeats = 1 if quick or slow else 3
             cells.append(Cell("free-rod-2d", s, nodes=nodes, dt=horizon / 500, steps=500,
                               rtol=tol, atol=tol, reference=True, repeats=repeats,
                               study="convergence"))
