@@ -25,7 +25,6 @@ from typing import ClassVar
 import numpy as np
 
 from vibench._interfaces import AbstractCase, Parameter, Trajectory
-from vibench._metrics import prony_rates
 from vibench.models.tube2d import PlanarTube
 
 _POS = {"low": 0.0, "low_inclusive": False}
@@ -37,6 +36,10 @@ _COMMON = {
     "amplitude": Parameter(1e-3, "initial lateral deflection (tip or mid-span), in L",
                            low=0.0, high=0.5),
 }
+
+
+_SPECTRA: dict = {}
+_VELOCITIES: dict = {}
 
 
 class _TubeCase(AbstractCase):
@@ -83,12 +86,16 @@ class _TubeCase(AbstractCase):
 
     @functools.cached_property
     def spectrum(self):
-        """The linear theory of this case at its nodes and parameters."""
+        """The linear theory of this case at its nodes and parameters (shared by instances)."""
         from vibench._stability import FlowSpectrum
 
         red = self.model.reduced()
-        q0 = red.straight().reshape(-1)[red.free_index]
-        return FlowSpectrum(red, self.model_params(), q0)
+        prm = {k: v for k, v in self.model_params().items() if k != "u"}  # u: exact in it
+        key = (red.static_key(), tuple(sorted(prm.items())))
+        if key not in _SPECTRA:
+            q0 = red.straight().reshape(-1)[red.free_index]
+            _SPECTRA[key] = FlowSpectrum(red, {**prm, "u": 0.0}, q0)
+        return _SPECTRA[key]
 
     def stability(self, count: int = 3) -> dict:
         fs = self.spectrum
@@ -104,11 +111,38 @@ class _TubeCase(AbstractCase):
                "case_kind": st["kind"], "case_growth_rate_theory": st["growth_rate"],
                "case_growth_rate_measured": None}
         if traj.status == "ok" and len(traj.t) > 16 and self.params["amplitude"] > 0:
-            y = traj.q[:, self.probe()]
-            half = len(y) // 2
-            rates = prony_rates(traj.t[half:], y[half:], order=6)
-            out["case_growth_rate_measured"] = float(rates[0].real)
+            out["case_growth_rate_measured"] = self.modal_growth(traj)
         return out
+
+    def modal_growth(self, traj: Trajectory) -> float:
+        """Growth rate of the theory's slowest mode as the run advances it.
+
+        The run's state (tube coordinates and velocities, relative to the
+        straight tube) is projected on the left eigenvector ``w`` of the mode
+        that ``stability()`` calls leading; other modes drop out by
+        biorthogonality, so the least-squares slope of ``log |w^H x(t)|`` is the
+        rate at which the scheme itself grows or damps that mode (a fit of
+        exponentials to one coordinate mixes neighbouring modes).
+        """
+        import jax
+        import jax.numpy as jnp
+        import scipy.linalg
+
+        fs, u = self.spectrum, self.params["u"]
+        ev, left = scipy.linalg.eig(fs.companion(u), left=True, right=False)
+        slow = np.argsort(np.abs(ev))[: 2 * 6]
+        w = left[:, slow[np.argmax(ev[slow].real)]]
+        model, n = self.model, fs.n
+        prm = {k: jnp.asarray(x, jnp.float64) for k, x in self.model_params().items()}
+        key = model.static_key()
+        if key not in _VELOCITIES:
+            _VELOCITIES[key] = jax.jit(jax.vmap(model.velocity, in_axes=(0, 0, None)))
+        vel = _VELOCITIES[key](traj.q, traj.p, prm)
+        q_eq = model.straight().reshape(-1)[model.free_index]
+        x = np.concatenate([traj.q[:, :n] - q_eq, np.asarray(vel)[:, :n]], axis=1)
+        amp = np.abs(x @ w.conj())
+        keep = amp > 0
+        return float(np.polyfit(traj.t[keep], np.log(amp[keep]), 1)[0])
 
     def probe(self) -> int:
         """Index in q of the lateral deflection that the growth rate is measured on."""

@@ -137,3 +137,18 @@ def test_cantilever_energy_balance_shrinks_at_the_scheme_order(scheme, order):
         res.append(row["energy_balance_error"])
     slope = np.polyfit(np.log(dts), np.log(res), 1)[0]
     assert slope > order - 0.3, (res, slope)
+
+
+@pytest.mark.parametrize("scheme", ["spacetime-vi", "diffrax-tsit5"])
+def test_growth_rate_has_the_right_sign_either_side_of_flutter(scheme):
+    from vibench._bench import TUBE
+
+    setup = dict(TUBE, beta=0.2)
+    u_c = CantileverFlutter(8, **setup).spectrum.critical()[0]
+    for factor, sign in ((0.9, -1), (1.1, 1)):
+        row, _ = run_cell(Cell("cantilever-flutter", scheme, nodes=8, dt=2.5e-4, steps=2000,
+                               params=tuple(sorted({**setup, "u": factor * u_c}.items()))))
+        assert row["status"] == "ok"
+        measured, theory = row["case_growth_rate_measured"], row["case_growth_rate_theory"]
+        assert np.sign(measured) == sign == np.sign(theory)
+        assert abs(measured / theory - 1) < 1e-2

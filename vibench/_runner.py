@@ -73,26 +73,38 @@ def choose_frames(steps: int, n_dof: int) -> int:
     return best + 1
 
 
-def _invariants(case: AbstractCase, traj: Trajectory):
+_INVARIANTS: dict[tuple, object] = {}
+
+
+def _invariants_fn(model):
+    """Compiled ``(q, p, prm) -> invariants per frame``, one per model shape."""
     import jax
     import jax.numpy as jnp
 
-    model = case.model
-    prm = {k: jnp.asarray(v, jnp.float64) for k, v in case.model_params().items()}
-    q, p = jnp.asarray(traj.q), jnp.asarray(traj.p)
+    key = (type(model).__name__, model.static_key())
+    if key in _INVARIANTS:
+        return _INVARIANTS[key]
 
-    constrained = model.constraints(q[0], prm) is not None
-
-    def one(q, p):
+    def one(q, p, prm):
         out = {"energy": model.energy(q, model.velocity(q, p, prm), prm)}
-        if constrained:
+        if model.constraints(q, prm) is not None:
             out["volume"] = jnp.max(jnp.abs(model.constraints(q, prm)))
         if model.free:
             out["maps"] = model.momentum_maps(q, p, prm)
             out["scale"] = model.momentum_scale(q, p, prm)
         return out
 
-    return jax.tree_util.tree_map(np.asarray, jax.jit(jax.vmap(one))(q, p))
+    _INVARIANTS[key] = jax.jit(jax.vmap(one, in_axes=(0, 0, None)))
+    return _INVARIANTS[key]
+
+
+def _invariants(case: AbstractCase, traj: Trajectory):
+    import jax
+    import jax.numpy as jnp
+
+    prm = {k: jnp.asarray(v, jnp.float64) for k, v in case.model_params().items()}
+    q, p = jnp.asarray(traj.q), jnp.asarray(traj.p)
+    return jax.tree_util.tree_map(np.asarray, _invariants_fn(case.model)(q, p, prm))
 
 
 def _decimate(n: int) -> np.ndarray:

@@ -121,13 +121,17 @@ class FlowSpectrum:
         self.c1, self.k0, self.k2 = c1, k0, k1 - k0
         self.n = m0.shape[0]
 
-    def eigenvalues(self, u: float) -> np.ndarray:
+    def companion(self, u: float) -> np.ndarray:
+        """``A(u)`` of ``d/dt (dq, dv) = A (dq, dv)``."""
         n = self.n
         a = np.zeros((2 * n, 2 * n))
         a[:n, n:] = np.eye(n)
         a[n:, :n] = -self.minv @ (self.k0 + u**2 * self.k2)
         a[n:, n:] = -self.minv @ (u * self.c1)
-        return np.linalg.eigvals(a)
+        return a
+
+    def eigenvalues(self, u: float) -> np.ndarray:
+        return np.linalg.eigvals(self.companion(u))
 
     def growth(self, u: float) -> tuple[float, complex]:
         """Largest real part beyond round-off (0 if none) and its eigenvalue."""
