@@ -208,9 +208,11 @@ def apparent_df():
     rows = []
     for scheme, shift in (("spacetime-vi", 0.0), ("diffrax-tsit5", 0.2)):
         for dt in (1e-3, 2e-3, 4e-3):
-            rows.append({"scheme": scheme, "dt": dt, "u_app": 5.0 + shift * dt / 1e-3,
-                         "u_critical": 5.0})
-    rows.append({"scheme": "diffrax-tsit5", "dt": 8e-3, "u_app": np.nan, "u_critical": 5.0})
+            u_app = 5.0 + shift * dt / 1e-3
+            rows.append({"scheme": scheme, "dt": dt, "u_app": u_app, "u_critical": 5.0,
+                         "rel_shift": u_app / 5.0 - 1})
+    rows.append({"scheme": "diffrax-tsit5", "dt": 8e-3, "u_app": np.nan, "u_critical": 5.0,
+                 "rel_shift": np.nan})
     return pd.DataFrame(rows)
 
 
@@ -230,18 +232,18 @@ def test_apparent_speed_chart_lines_and_theory():
     (ax,) = fig.axes
     assert ax.get_xscale() == "log"
     labels = [ln.get_label() for ln in ax.get_lines()]
-    assert labels == ["diffrax-tsit5 (1 without u_app)", "spacetime-vi", "linear theory"]
+    assert labels == ["diffrax-tsit5 (1 without u_app)", "spacetime-vi"]
     assert len(ax.get_lines()[0].get_xdata()) == 3  # the NaN pair is not drawn
-    assert list(ax.get_lines()[2].get_ydata()) == [5.0, 5.0]
+    assert ax.get_yscale() == "log"
 
 
 def test_apparent_speed_chart_without_values_notes():
-    app = apparent_df().assign(u_app=np.nan)
+    app = apparent_df().assign(u_app=np.nan, rel_shift=np.nan)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         fig = plotting.apparent_speed_chart(app)
         fig.savefig(io.BytesIO(), format="png")  # a log axis with nothing on it must still draw
-    assert not any(len(ln.get_xdata()) for ln in fig.axes[0].get_lines()[:-1])
+    assert not any(len(ln.get_xdata()) for ln in fig.axes[0].get_lines())
     assert any("no apparent critical speed" in t.get_text() for t in fig.axes[0].texts)
 
 

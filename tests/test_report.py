@@ -146,7 +146,7 @@ def _flutter_rows():
                 rows.append({"scheme": scheme, "dt": dt, "status": "ok",
                              "params": json.dumps({"beta": 0.2, "u": u}),
                              "case_u_critical": U_C, "case_growth_rate_theory": 0.5 * (u - U_C),
-                             "case_growth_rate_measured": 0.4 * (u - u_app)})
+                             "case_growth_rate_measured": 0.5 * (u - u_app)})
     return pd.DataFrame(rows)
 
 

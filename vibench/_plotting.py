@@ -329,32 +329,31 @@ def equilibria_chart(df: pd.DataFrame, title: str | None = None) -> Figure:
 
 
 def apparent_speed_chart(app: pd.DataFrame, title: str | None = None) -> Figure:
-    """Apparent critical speed u_app against dt per scheme, theory u_critical as a line.
+    """|u_app / u_critical - 1| against dt per scheme (log-log).
 
     ``app`` has the columns of ``vibench._report.apparent_critical_speed``; pairs
-    without a u_app (a run not ok) are counted in the legend.
+    without a u_app (a run not ok) are counted in the legend; a shift of exactly 0
+    is drawn at 1e-16.
     """
     fig, (ax,) = _new_figure()
-    dt, u = _num(app, "dt"), _num(app, "u_app")
-    good = _positive(dt) & np.isfinite(u)
+    dt, shift = _num(app, "dt"), _num(app, "rel_shift").abs().clip(lower=1e-16)
+    good = _positive(dt) & np.isfinite(shift)
     for scheme in _schemes(app):
         mine = app["scheme"].astype(object).eq(scheme)
         order = np.argsort(dt[mine & good].to_numpy(), kind="stable")
         missing = int((mine & ~good).sum())
-        ax.plot(dt[mine & good].to_numpy()[order], u[mine & good].to_numpy()[order],
+        ax.plot(dt[mine & good].to_numpy()[order], shift[mine & good].to_numpy()[order],
                 color=scheme_color(scheme), marker=scheme_marker(scheme),
                 label=scheme + (f" ({missing} without u_app)" if missing else ""))
-    crit = np.unique(_num(app, "u_critical").dropna())
-    for k, value in enumerate(crit):
-        ax.axhline(value, color="k", ls="--", lw=1, label="_theory" if k else "linear theory")
     ax.set_xscale("log")
-    if not good.any():
+    if good.any():
+        ax.set_yscale("log")
+    else:
         _note(ax, "no apparent critical speed (needs both flow speeds ok)")
-        # Nothing positive to autoscale a log axis on (the theory line spans axes coordinates).
         span = dt[_positive(dt)]
         ax.set_xlim((span.min() / 2, span.max() * 2) if len(span) else (1e-4, 1e-1))
     ax.set_xlabel("time step dt")
-    ax.set_ylabel("apparent critical speed u_app")
+    ax.set_ylabel("|apparent u_cf / linear theory - 1|")
     _legend(ax)
     return _finish(fig, [ax], title)
 

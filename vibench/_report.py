@@ -196,7 +196,14 @@ def _crossing(scheme: str, dt: float, g: pd.DataFrame) -> dict:
     row["sign_ok"] = bool(s1 < 0 < s2)
     if s1 == s2:
         return row | {"note": "equal growth rates"}
-    row["u_app"] = u1 - s1 * (u2 - u1) / (s2 - s1)
+    th1, th2, u_c = lo.get("th", math.nan), hi.get("th", math.nan), row["u_critical"]
+    if all(math.isfinite(x) for x in (th1, th2, u_c)) and th1 != th2:
+        # the scheme's growth-rate error at u_c moves the crossing by -error / slope
+        # (first order; the theory's own curvature in u cancels)
+        error = (s1 - th1) + ((s2 - th2) - (s1 - th1)) * (u_c - u1) / (u2 - u1)
+        row["u_app"] = u_c - error * (u2 - u1) / (th2 - th1)
+    else:
+        row["u_app"] = u1 - s1 * (u2 - u1) / (s2 - s1)
     if math.isfinite(row["u_critical"]) and row["u_critical"] != 0:
         row["rel_shift"] = row["u_app"] / row["u_critical"] - 1
     return row
@@ -205,8 +212,12 @@ def _crossing(scheme: str, dt: float, g: pd.DataFrame) -> dict:
 def apparent_critical_speed(rows: pd.DataFrame) -> pd.DataFrame:
     """Apparent critical speed per (scheme, dt): the zero in u of the measured growth rate.
 
-    Linear interpolation between the lowest (u1) and highest (u2) flow speed run with
-    that scheme and dt: ``u_app = u1 - s1 (u2 - u1) / (s2 - s1)``; ``rel_shift`` is
+    With the theory's growth rates at both speeds (``case_growth_rate_theory``): the
+    crossing ``u_critical`` moved by the scheme's growth-rate error, interpolated to
+    ``u_critical``, over the theory's slope in u.  Without them: linear interpolation
+    between the lowest (u1) and highest (u2) flow speed run with that scheme and dt,
+    ``u_app = u1 - s1 (u2 - u1) / (s2 - s1)`` (which also carries the curvature of
+    the growth rate in u).  ``rel_shift`` is
     ``u_app / u_critical - 1`` against the linear theory, ``sign_ok`` whether the
     measured growth is negative at u1 and positive at u2.  A pair with a run that is
     not ok keeps its row, with u_app NaN and the status in ``note``.
@@ -216,6 +227,7 @@ def apparent_critical_speed(rows: pd.DataFrame) -> pd.DataFrame:
     pts = pd.DataFrame({
         "scheme": rows["scheme"].astype(str), "dt": _floats(rows, "dt"), "u": flow_speed(rows),
         "s": _floats(rows, "case_growth_rate_measured"),
+        "th": _floats(rows, "case_growth_rate_theory"),
         "u_critical": _floats(rows, "case_u_critical"),
         "status": rows["status"] if "status" in rows.columns else None,
     }, index=rows.index)
@@ -413,9 +425,11 @@ def flutter_blocks(case: str, rows: pd.DataFrame) -> list:
         Heading("Flutter onset (study `flutter`)", 3),
         Image(f"{_slug(case)}-flutter-speed", f"{case}: apparent u_cf against dt",
               plots.apparent_speed_chart(app, f"{case}: apparent u_cf vs dt")),
-        Para("Apparent critical speed: zero of the measured growth rate, linearly "
-             "interpolated in u between the runs at 0.9 and 1.1 u_critical; rel_shift = "
-             "u_app / u_critical - 1; sign_ok: decay below and growth above."),
+        Para("Apparent critical speed: the linear theory's u_critical moved by the "
+             "scheme's growth-rate error (measured minus theory, interpolated to "
+             "u_critical between the runs at 0.9 and 1.1 u_critical) over the theory's "
+             "slope d(growth)/du; rel_shift = u_app / u_critical - 1 (charted as its "
+             "magnitude); sign_ok: decay below and growth above."),
         Table(app),
         Table(growth_rate_table(rows)),
     ]
