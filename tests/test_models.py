@@ -106,9 +106,9 @@ def test_variational_steps_keep_the_harmonic_oscillator_modified_energy(name):
     scheme, model, prm = _registry.scheme(name), Oscillator(), {"w": jnp.asarray(3.0)}
     h = 0.1
     step = jax.jit(scheme._step(model, prm, h))
-    state = (jnp.array([1.0]), jnp.array([0.5]))
+    state = (jnp.array([1.0]), jnp.array([0.5]), jnp.asarray(0.0))  # (q, p, work)
 
-    def invariant(q, p):
+    def invariant(q, p, work=None):
         q, p = float(q[0]), float(p[0])
         if name == "symplectic-euler":
             return p**2 + 9 * q**2 - h * 9 * q * p

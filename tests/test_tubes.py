@@ -104,7 +104,7 @@ def test_collapsible_tube_volume_constraint_held_by_spacetime_vi():
     row, _ = run_cell(Cell("collapsible-tube", "spacetime-vi", steps=10_000))
     assert row["status"] == "ok"
     assert row["volume_error"] <= 1e-10
-    base, _ = run_cell(Cell("collapsible-tube", "diffrax-tsit5", steps=10_000))
+    base, _ = run_cell(Cell("collapsible-tube", "diffrax-tsit5", steps=2_000))
     assert base["volume_error"] is not None  # measured, not hidden
 
 

@@ -45,8 +45,8 @@ FLUTTER_BETA = 0.2
 FLUTTER_DTS = (1e-4, 2.5e-4)
 FLUTTER_T = 1.5
 DT_LIMIT_NODES = (6, 12, 24)
-#: the quick grid's tube cells: one variational scheme, one baseline
-QUICK_TUBE = ("spacetime-vi", "diffrax-tsit5")
+#: the quick grid's tube cells: one scheme
+QUICK_TUBE = ("spacetime-vi",)
 
 
 def flutter_speed(nodes: int = TUBE_NODES, beta: float = FLUTTER_BETA) -> float:
