@@ -74,7 +74,12 @@ def _cells(out):
 def test_interrupted_bench_resumes_without_recomputing_or_losing_cells(tmp_path):
     out = tmp_path / "b"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    cmd = [sys.executable, "-m", "vibench", "bench", "--quick", "--out", str(out)]
+    # a child of a background job inherits an ignored SIGINT: the child turns Ctrl-C
+    # back into KeyboardInterrupt before it runs the command line
+    start = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler);"
+             f" sys.argv = ['vibench', 'bench', '--quick', '--out', {str(out)!r}];"
+             " runpy.run_module('vibench', run_name='__main__')")
+    cmd = [sys.executable, "-c", start]
     log = open(tmp_path / "first.log", "w")
     proc = subprocess.Popen(cmd, env=env, stderr=log, stdout=subprocess.DEVNULL)
     deadline = time.monotonic() + 600

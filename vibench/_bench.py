@@ -121,7 +121,13 @@ def dt_limit(run, scheme: str, nodes: int, steps: int = 400, tries: int = 10) ->
     return out
 
 
-def grid(quick: bool = False, schemes: tuple[str, ...] = SCHEMES) -> list[Cell]:
+#: the quick grid (a smoke test of the pipeline): one scheme of each kind
+QUICK_SCHEMES = ("spacetime-vi", "symplectic-euler", "diffrax-heun", "diffrax-tsit5")
+
+
+def grid(quick: bool = False, schemes: tuple[str, ...] | None = None) -> list[Cell]:
+    if schemes is None:
+        schemes = QUICK_SCHEMES if quick else SCHEMES
     cells: list[Cell] = []
     diffrax = [s for s in schemes if s in DIFFRAX]
     # long runs at the cases' defaults

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -49,19 +52,16 @@ def sweep(out: Path, quick: bool = False, cells=None) -> int:
     print(f"vibench bench: {len(cells)} cells, {len(cells) - len(todo)} stored, "
           f"{len(todo)} to run -> {out}", file=sys.stderr)
     t0 = time.perf_counter()
-    for i, cell in enumerate(todo, 1):
-        row, history = run_cell(cell)
-        row["cell_id"] = cell_id(cell.config())
-        store.add(row, history)
-        print(f"[{i}/{len(todo)}] {cell.study:11s} {cell.case:12s} {cell.scheme:17s} "
-              f"dt={row['dt']:.3g} {row['status']} ({time.perf_counter() - t0:.0f} s)",
-              file=sys.stderr)
-    if default_grid:
-        t1 = time.perf_counter()
-        _dt_limits(store, quick)
-        flutter_curve(out, quick)
-        print(f"vibench bench: dt limits and u_cf(beta) ({time.perf_counter() - t1:.0f} s)",
-              file=sys.stderr)
+    with _interruptible() as interrupted:
+        _run_cells(store, todo, t0, interrupted)
+        if default_grid:
+            t1 = time.perf_counter()
+            _dt_limits(store, quick, interrupted)
+            flutter_curve(out, quick)
+            print(f"vibench bench: dt limits and u_cf(beta) ({time.perf_counter() - t1:.0f} s)",
+                  file=sys.stderr)
+        if interrupted["set"]:
+            raise KeyboardInterrupt
     from vibench._report import write_report
 
     for path in write_report(out).values():
@@ -69,10 +69,51 @@ def sweep(out: Path, quick: bool = False, cells=None) -> int:
     return 0
 
 
-def _dt_limits(store: ResultStore, quick: bool) -> None:
+@contextlib.contextmanager
+def _interruptible():
+    """Ctrl-C between cells always stops the sweep.
+
+    A KeyboardInterrupt that lands in a callback the interpreter runs on its own
+    (JAX's garbage-collection hook, for one) is printed and dropped; the handler
+    also sets a flag that the loop checks after every cell.
+    """
+    flag = {"set": False}
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        yield flag  # SIGINT ignored or handled elsewhere: leave it alone
+        return
+
+    def handler(signum, frame):
+        flag["set"] = True
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield flag
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _run_cells(store: ResultStore, todo, t0: float, interrupted) -> None:
+    for i, cell in enumerate(todo, 1):
+        if interrupted["set"]:
+            raise KeyboardInterrupt
+        row, history = run_cell(cell)
+        row["cell_id"] = cell_id(cell.config())
+        store.add(row, history)
+        print(f"[{i}/{len(todo)}] {cell.study:11s} {cell.case:12s} {cell.scheme:17s} "
+              f"dt={row['dt']:.3g} {row['status']} ({time.perf_counter() - t0:.0f} s)",
+              file=sys.stderr)
+    if interrupted["set"]:
+        raise KeyboardInterrupt
+
+
+def _dt_limits(store: ResultStore, quick: bool, interrupted) -> None:
     """The adaptive dt-limit study: each try is a stored cell, so it resumes too."""
 
     def run(cell):
+        if interrupted["set"]:
+            raise KeyboardInterrupt
         cid = cell_id(cell.config())
         if not store.has(cid):
             row, history = run_cell(cell)

@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 from pathlib import Path
 
@@ -190,11 +189,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("vibench: interrupted; stored cells are kept, run again to resume",
               file=sys.stderr)
-        # leave now: a compilation still running in a background thread can hold
-        # the interpreter's exit for minutes; every store write is atomic
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(130)
+        return 130
 
 
 if __name__ == "__main__":
