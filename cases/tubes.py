@@ -69,9 +69,11 @@ class _TubeCase(AbstractCase):
         return s**2
 
     def initial_state(self):
+        """At rest, deflected by ``amplitude * shape(s)`` and stretched by ``stretch`` (if any)."""
         m = self.model
         g = m.straight()
         s = g[:, 1].copy()
+        g[:, 1] = s * (1.0 + self.params.get("stretch", 0.0))
         y = self.params["amplitude"] * self.shape(s)
         g[:, 2] = y
         g[:, 0] = np.arctan(np.gradient(y, s, edge_order=2))
@@ -181,9 +183,8 @@ class SupportedPipe(_TubeCase):
         return self.params["ends"].split("-")[1]
 
     def shape(self, s):
-        return np.sin(np.pi * s) if self.outlet() == "pinned" and self.inlet == "pinned" else (
-            np.sin(np.pi * s) ** 2 if self.inlet == "clamped" and self.outlet() == "clamped"
-            else np.sin(np.pi * s) * s)
+        return {"pinned-pinned": np.sin(np.pi * s), "clamped-clamped": np.sin(np.pi * s) ** 2,
+                "clamped-pinned": np.sin(np.pi * s) * s}[self.params["ends"]]
 
     def probe(self) -> int:
         idx = self.model.transverse_index()
@@ -209,16 +210,6 @@ class CollapsibleTube(_TubeCase):
     }
     default_dt: ClassVar[float] = 1e-4
     diagnostics: ClassVar[frozenset[str]] = frozenset({"energy_balance", "volume"})
-
-    def initial_state(self):
-        m = self.model
-        g = m.straight()
-        s = g[:, 1].copy()
-        g[:, 1] = s * (1.0 + self.params["stretch"])
-        y = self.params["amplitude"] * s**2
-        g[:, 2] = y
-        g[:, 0] = np.arctan(np.gradient(y, s, edge_order=2))
-        return m.state(g, np.zeros_like(g), self.model_params())
 
     def evaluate(self, traj: Trajectory):
         return {"case_nu": self.params["nu"]}

@@ -42,8 +42,9 @@ class DiffraxScheme(AbstractScheme):
         solver = self.make_solver(adaptive)
         # open models carry the work of their forces, W' = f . v, as a third state
         def field(t, y, prm):
-            q, v, _ = y
-            return v, model.acceleration(q, v, prm), model.power(q, v, prm)
+            q, v, w = y
+            power = jnp.zeros_like(w) if model.closed else model.power(q, v, prm)
+            return v, model.acceleration(q, v, prm), power
 
         term = diffrax.ODETerm(field)
         if adaptive:

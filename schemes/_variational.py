@@ -51,8 +51,8 @@ class VariationalScheme(AbstractScheme):
     def _step(self, model, prm, dt):
         grads = jax.grad(self.discrete_lagrangian, argnums=(1, 2, 3))
         n = model.n_dof
-        m = 0 if model.constraints(jnp.zeros(n), prm) is None else model.constraints(
-            jnp.zeros(n), prm).shape[0]
+        g_probe = model.constraints(jnp.zeros(n), prm)
+        m = 0 if g_probe is None else g_probe.shape[0]
 
         def step(state):
             q0, p0, work = state

@@ -164,10 +164,10 @@ class AbstractModel(abc.ABC):
         import jax.numpy as jnp
 
         b = self.momentum(q, jnp.zeros_like(q), prm)
-        if self.constraints(q, prm) is None:
+        g = self.constraints(q, prm)
+        if g is None:
             return jnp.linalg.solve(self.mass_matrix(q, prm), p - b)
-        m = self.constraints(q, prm).shape[0]
-        return self._kkt_solve(q, prm, self.mass_matrix(q, prm), p - b, jnp.zeros(m))
+        return self._kkt_solve(q, prm, self.mass_matrix(q, prm), p - b, jnp.zeros_like(g))
 
     def acceleration(self, q, v, prm):
         """Solve the Euler-Lagrange equations M(q) a = dL/dq - (d2L/dv dq) v + f.

@@ -120,6 +120,7 @@ class FlowSpectrum:
         self.minv = np.linalg.inv(m0)
         self.c1, self.k0, self.k2 = c1, k0, k1 - k0
         self.n = m0.shape[0]
+        self._critical: dict = {}
 
     def companion(self, u: float) -> np.ndarray:
         """``A(u)`` of ``d/dt (dq, dv) = A (dq, dv)``."""
@@ -163,8 +164,15 @@ class FlowSpectrum:
         (``beta = 0``, Beck's column) has purely imaginary eigenvalues until
         two coalesce and split, so the same test ("a real part beyond
         round-off") finds the coalescence point.  Returns ``(u, omega, kind)``
-        or ``(None, None, None)`` if stable up to ``u_max``.
+        or ``(None, None, None)`` if stable up to ``u_max``.  Kept per arguments:
+        every run of a case asks for it.
         """
+        key = (u_step, u_max, rel)
+        if key not in self._critical:
+            self._critical[key] = self._find_critical(u_step, u_max, rel)
+        return self._critical[key]
+
+    def _find_critical(self, u_step, u_max, rel):
         lo = 0.0
         u = u_step
         while u <= u_max + 1e-12:
@@ -180,7 +188,7 @@ class FlowSpectrum:
                 hi = mid
             else:
                 lo = mid
-        _, lead = self.growth(hi)
-        scale = np.max(np.abs(self.eigenvalues(hi)))
+        ev = self.eigenvalues(hi)
+        lead, scale = ev[np.argmax(ev.real)], np.max(np.abs(ev))
         kind = "divergence" if abs(lead.imag) <= 1e-6 * scale else "flutter"
         return hi, (0.0 if kind == "divergence" else abs(lead.imag)), kind
