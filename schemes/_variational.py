@@ -20,6 +20,7 @@ so that this holds to machine precision times the number of steps.
 from __future__ import annotations
 
 import abc
+import functools
 from typing import ClassVar
 
 import jax
@@ -31,6 +32,7 @@ from vibench._compiled import compiled, timed
 from vibench._interfaces import AbstractCase, AbstractModel, AbstractScheme
 from vibench._loops import NOT_FINITE, SOLVE_FAILED, frame_loop
 from vibench._newton import newton_solve
+from vibench._structured import chord_newton, empty_factors
 
 
 class VariationalScheme(AbstractScheme):
@@ -49,39 +51,63 @@ class VariationalScheme(AbstractScheme):
         """``(f-, f+)``, the discrete Lagrange-d'Alembert forces at ``(q0, q1)``."""
 
     def _step(self, model, prm, dt):
-        grads = jax.grad(self.discrete_lagrangian, argnums=(1, 2, 3))
+        # D1 L_d needs d/dq0 and d/dv, D2 L_d d/dq1 and d/dv: two gradients, so
+        # that neither differentiates a term it does not use
+        grads_0 = jax.grad(self.discrete_lagrangian, argnums=(1, 3))
+        grads_1 = jax.grad(self.discrete_lagrangian, argnums=(2, 3))
         n = model.n_dof
         g_probe = model.constraints(jnp.zeros(n), prm)
         m = 0 if g_probe is None else g_probe.shape[0]
+        pattern = model.pattern(n + m)
 
-        def step(state):
-            q0, p0, work = state
+        def residual(x, q0, p0, g_t):
             # SHAKE (Marsden & West 2001, sec. 3.5): p0 + D1 L_d + f- + G(q0)^T lam = 0
             # and g(q1) = 0; the constraint force is scaled by dt so lam is a pressure
-            big_g = jax.jacfwd(model.constraints)(q0, prm) if m else None
+            delta = x[:n]
+            g0, gv = grads_0(model, q0, q0 + delta, delta / dt, dt, prm)
+            fm, _ = self.discrete_forces(model, q0, q0 + delta, delta / dt, dt, prm)
+            r = p0 + g0 - gv / dt + fm
+            if not m:
+                return r
+            return jnp.concatenate([r + dt * g_t(x[n:])[0],
+                                    model.constraints(q0 + delta, prm)])
 
-            def residual(x):
-                delta = x[:n]
-                g0, _, gv = grads(model, q0, q0 + delta, delta / dt, dt, prm)
-                fm, _ = self.discrete_forces(model, q0, q0 + delta, delta / dt, dt, prm)
-                r = p0 + g0 - gv / dt + fm
-                if not m:
-                    return r
-                return jnp.concatenate([r + dt * big_g.T @ x[n:],
-                                        model.constraints(q0 + delta, prm)])
-
-            guess = jnp.concatenate([dt * model.velocity(q0, p0, prm), jnp.zeros(m)])
-            x, its, ok = newton_solve(
-                residual, guess, tol=self.newton_tol, maxiter=self.newton_maxiter, measured=n
-            )
+        def step(state):
+            q0, p0, work, (x_prev, x_prev2), fac, have, theta = state
+            # the next step extrapolated linearly from the last two (a first
+            # step repeats its guess): an O(dt^3) start for a smooth motion
+            guess = jnp.where(have, 2.0 * x_prev - x_prev2, x_prev)
+            g_t = None
+            if m:
+                _, g_of = jax.linearize(lambda x: model.constraints(x, prm), q0)
+                g_t = jax.linear_transpose(g_of, q0)
+            fn = functools.partial(residual, q0=q0, p0=p0, g_t=g_t)
+            opts = dict(tol=self.newton_tol, maxiter=self.newton_maxiter, measured=n)
+            if pattern is None:
+                x, its, ok = newton_solve(fn, guess, **opts)
+                refreshed = its
+            else:
+                y, its, ok, fac, refreshed, theta = chord_newton(
+                    pattern.wrap(fn), pattern, pattern.to_blocks(guess), fac, have, theta,
+                    **opts)
+                x = pattern.from_blocks(y)
             delta = x[:n]
             q1, v = q0 + delta, delta / dt
-            _, g1, gv = grads(model, q0, q1, v, dt, prm)
+            g1, gv = grads_1(model, q0, q1, v, dt, prm)
             fm, fp = self.discrete_forces(model, q0, q1, v, dt, prm)
             # discrete work of the Lagrange-d'Alembert forces: (f- + f+) . v
-            return (q1, g1 + gv / dt + fp, work + jnp.dot(fm + fp, v)), its, ok
+            new = (q1, g1 + gv / dt + fp, work + jnp.dot(fm + fp, v), (x, x_prev), fac,
+                   jnp.asarray(True), theta)
+            return new, jnp.stack([its, refreshed]), ok
 
-        return step
+        def start(q0, p0):
+            """Initial guess (the free motion's step, zero multipliers) and empty factors."""
+            guess = jnp.concatenate([dt * model.velocity(q0, p0, prm), jnp.zeros(m)])
+            fac = empty_factors(pattern) if pattern is not None else jnp.zeros(())
+            return (q0, p0, jnp.zeros(()), (guess, guess), fac, jnp.asarray(False),
+                    jnp.asarray(1.0))
+
+        return step, start
 
     def solve(self, case: AbstractCase, dt, steps, frames=201, rtol=None, atol=None, repeats=1):
         model = case.model
@@ -89,10 +115,10 @@ class VariationalScheme(AbstractScheme):
         q0, v0 = (jnp.asarray(a, dtype=jnp.float64) for a in case.initial_state())
 
         def run(prm, q0, v0, dt, steps):
-            p0 = model.momentum(q0, v0, prm)
-            state0 = (q0, p0, jnp.zeros(()))
-            saved, ks, its, bad, code = frame_loop(self._step(model, prm, dt), state0, steps,
-                                                   frames)
+            step, start = self._step(model, prm, dt)
+            state0 = start(q0, model.momentum(q0, v0, prm))
+            saved, ks, its, bad, code = frame_loop(step, state0, steps, frames,
+                                                   save=lambda s: s[:3])
             return saved, ks, its, bad, code
 
         args = (prm, q0, v0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps))
@@ -106,11 +132,13 @@ class VariationalScheme(AbstractScheme):
         elif code == SOLVE_FAILED:
             status, reason, failed = "failed", f"Newton did not converge at step {bad}", bad
         taken = int(np.asarray(ks)[-1])
+        iters, updates = (int(c) for c in np.asarray(its))
         return Trajectory(
             t=np.asarray(ks) * dt, q=np.asarray(qs), p=np.asarray(ps),
             status=status, reason=reason, failed_step=failed,
             wall_time_s=wall, compile_time_s=compile_s, repeats=repeats,
-            stats={"newton_iterations": int(its) / max(taken, 1), "num_steps": taken,
+            stats={"newton_iterations": iters / max(taken, 1),
+                   "jacobian_updates": updates / max(taken, 1), "num_steps": taken,
                    "rhs_evals": None},
             work=None if model.closed else np.asarray(ws),
         )

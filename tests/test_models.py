@@ -96,29 +96,39 @@ class Oscillator(AbstractModel):
     def lagrangian(self, q, v, prm):
         return 0.5 * jnp.sum(v**2) - 0.5 * prm["w"] ** 2 * jnp.sum(q**2)
 
+    def blocks(self):  # one node: the structured (chord Newton) path
+        return np.array([[0]])
 
-@pytest.mark.parametrize("name", ["symplectic-euler", "spacetime-vi"])
+
+@pytest.mark.parametrize("name", ["symplectic-euler", "spacetime-vi", "spacetime-vi-midpoint"])
 def test_variational_steps_keep_the_harmonic_oscillator_modified_energy(name):
     # symplectic Euler keeps p^2 + w^2 q^2 - h w^2 q p exactly (physics.md sec. 8);
-    # Stoermer-Verlet keeps p^2 + w^2 (1 - h^2 w^2 / 4) q^2
+    # Stoermer-Verlet keeps p^2 + w^2 (1 - h^2 w^2 / 4) q^2; the midpoint rule keeps
+    # the quadratic invariant p^2 + w^2 q^2 itself
     from vibench import _registry
 
     scheme, model, prm = _registry.scheme(name), Oscillator(), {"w": jnp.asarray(3.0)}
     h = 0.1
-    step = jax.jit(scheme._step(model, prm, h))
-    state = (jnp.array([1.0]), jnp.array([0.5]), jnp.asarray(0.0))  # (q, p, work)
+    step, start = scheme._step(model, prm, h)
+    step = jax.jit(step)
+    state = start(jnp.array([1.0]), jnp.array([0.5]))
 
-    def invariant(q, p, work=None):
-        q, p = float(q[0]), float(p[0])
+    def invariant(state):
+        q, p = float(state[0][0]), float(state[1][0])
         if name == "symplectic-euler":
             return p**2 + 9 * q**2 - h * 9 * q * p
-        return p**2 + 9 * (1 - h**2 * 9 / 4) * q**2
+        if name == "spacetime-vi":
+            return p**2 + 9 * (1 - h**2 * 9 / 4) * q**2
+        return p**2 + 9 * q**2
 
-    first = invariant(*state)
+    first = invariant(state)
     for _ in range(1000):
-        state, _, ok = step(state)
-    assert bool(ok)
-    assert invariant(*state) == pytest.approx(first, rel=1e-12)
+        state, counts, ok = step(state)
+        assert bool(ok)
+    assert invariant(state) == pytest.approx(first, rel=1e-12)
+    # a linear residual: one Newton iteration per step once its rate is known
+    # (symplectic Euler and the trapezoid; the midpoint's residual is linear too)
+    assert int(counts[0]) == 1
 
 
 def test_planar_rod_requires_two_nodes():

@@ -25,6 +25,11 @@ __all__ = [
 ]
 
 
+#: up to this many unknowns a KKT solve is dense: as fast to run, and much faster
+#: to compile (inside a vmap over frames or a Runge-Kutta stage) than block LU
+DENSE_KKT = 128
+
+
 class BadInput(ValueError):
     """Input that enters at a boundary (CLI, case parameters) and is not allowed.
 
@@ -88,6 +93,11 @@ class Trajectory:
     #: work of the non-conservative forces since t = 0, per frame (open models):
     #: the scheme's own discrete quadrature of the power
     work: np.ndarray | None = None
+    #: a scheme that runs its own spatial discretization (a peer code) gives its
+    #: own invariants per frame, in the runner's layout: {'energy': (frames,),
+    #: 'maps': {'linear': (frames, d), 'angular': (frames, ...)}, 'scale': {same
+    #: keys: (frames,)}}; None: the runner evaluates the case's model on (q, p)
+    invariants: dict | None = None
 
 
 class AbstractModel(abc.ABC):
@@ -146,14 +156,61 @@ class AbstractModel(abc.ABC):
         """
         return None
 
-    def _kkt_solve(self, q, prm, m_matrix, rhs, rhs_g):
+    def blocks(self):
+        """The coupling structure, or None (dense linear algebra).
+
+        An integer array ``(nodes, b)``: row ``k`` lists the unknowns that
+        belong to node ``k``, coordinates by their index ``< n_dof`` and the
+        multiplier of constraint ``j`` as ``n_dof + j``, ``-1`` padding.  The
+        claim is that in this ordering the Hessians of the Lagrangian and the
+        constraint Jacobian couple neighbouring nodes only (block-tridiagonal);
+        ``tests/test_structured.py`` checks it against dense derivatives for
+        every model that makes it.
+        """
+        return None
+
+    def pattern(self, size: int):
+        """``BlockPattern`` of ``blocks()`` over ``size`` unknowns (cached), or None."""
+        cache = self.__dict__.setdefault("_patterns", {})
+        if size not in cache:
+            from vibench._structured import BlockPattern
+
+            blocks = self.blocks()
+            if blocks is not None:
+                blocks = [[i for i in row if 0 <= i < size] for row in blocks]
+                blocks = [r for r in blocks if r]
+                width = max(len(r) for r in blocks)
+                blocks = BlockPattern([r + [-1] * (width - len(r)) for r in blocks], size)
+            cache[size] = blocks
+        return cache[size]
+
+    def _kkt_solve(self, q, prm, rhs, rhs_g):
+        """``[M G^T; G 0] [a; lam] = [rhs; rhs_g]`` for ``a``.
+
+        Block-tridiagonal when the model declares ``blocks()`` and the system
+        has more than ``DENSE_KKT`` unknowns.
+        """
         import jax
         import jax.numpy as jnp
 
-        big_g = jax.jacfwd(self.constraints)(q, prm)
-        m = big_g.shape[0]
-        kkt = jnp.block([[m_matrix, big_g.T], [big_g, jnp.zeros((m, m))]])
-        return jnp.linalg.solve(kkt, jnp.concatenate([rhs, rhs_g]))[: q.size]
+        m, n = rhs_g.shape[0], q.size
+        pattern = self.pattern(n + m)
+        if pattern is None or n + m <= DENSE_KKT:
+            big_g = jax.jacfwd(self.constraints)(q, prm)
+            kkt = jnp.block([[self.mass_matrix(q, prm), big_g.T], [big_g, jnp.zeros((m, m))]])
+            return jnp.linalg.solve(kkt, jnp.concatenate([rhs, rhs_g]))[:n]
+        from vibench._structured import solve_linear
+
+        zero = jnp.zeros_like(q)
+        _, mass = jax.linearize(lambda v: self.momentum(q, v, prm), zero)
+        _, g_of = jax.linearize(lambda x: self.constraints(x, prm), q)
+        g_t = jax.linear_transpose(g_of, q)
+
+        def op(x):
+            v, lam = x[:n], x[n:]
+            return jnp.concatenate([mass(v) + g_t(lam)[0], g_of(v)])
+
+        return solve_linear(pattern, op, jnp.concatenate([rhs, rhs_g]))[:n]
 
     def velocity(self, q, p, prm):
         """Inverse Legendre transform; exact for Lagrangians quadratic in v.
@@ -167,7 +224,7 @@ class AbstractModel(abc.ABC):
         g = self.constraints(q, prm)
         if g is None:
             return jnp.linalg.solve(self.mass_matrix(q, prm), p - b)
-        return self._kkt_solve(q, prm, self.mass_matrix(q, prm), p - b, jnp.zeros_like(g))
+        return self._kkt_solve(q, prm, p - b, jnp.zeros_like(g))
 
     def acceleration(self, q, v, prm):
         """Solve the Euler-Lagrange equations M(q) a = dL/dq - (d2L/dv dq) v + f.
@@ -188,7 +245,7 @@ class AbstractModel(abc.ABC):
             return jax.jvp(lambda x: self.constraints(x, prm), (qq,), (v,))[1]
 
         curvature = jax.jvp(gdot, (q,), (v,))[1]
-        return self._kkt_solve(q, prm, self.mass_matrix(q, prm), rhs, -curvature)
+        return self._kkt_solve(q, prm, rhs, -curvature)
 
     def energy(self, q, v, prm):
         import jax.numpy as jnp
@@ -286,6 +343,10 @@ class AbstractScheme(abc.ABC):
     adaptive: ClassVar[bool] = False
     conserves: ClassVar[frozenset[str]] = frozenset()
     model_kinds: ClassVar[frozenset[str]]
+    #: a peer code: it runs its own spatial discretization of the case (and
+    #: reports its own invariants, ``Trajectory.invariants``), so the model's
+    #: reference solution is not its solution and its order is measured apart
+    peer: ClassVar[bool] = False
 
     def supports(self, case: AbstractCase) -> bool:
         return case.model.kind in self.model_kinds

@@ -117,7 +117,7 @@ def diagnostics(case: AbstractCase, traj: Trajectory) -> tuple[dict, pd.DataFram
     hist = {"t": traj.t}
     if traj.status != "ok" or not case.diagnostics:
         return row, pd.DataFrame(hist).iloc[_decimate(len(traj.t))]
-    inv = _invariants(case, traj)
+    inv = traj.invariants if traj.invariants is not None else _invariants(case, traj)
     energy = inv["energy"]
     base = case.energy_reference()
     # relative to the energy the run adds to its base state (for a tube: the
@@ -181,8 +181,10 @@ def run_cell(cell: Cell) -> tuple[dict[str, Any], pd.DataFrame]:
     steps = case.default_steps if cell.steps is None else cell.steps
     check_step(dt, steps)
     if not scheme.supports(case):
-        raise BadInput(f"scheme {scheme.name} does not run model kind {case.model.kind!r} "
-                       f"of case {case.name}; it runs {sorted(scheme.model_kinds)}")
+        kind = case.model.kind
+        why = (f"it runs model kinds {sorted(scheme.model_kinds)}, the case is {kind!r}"
+               if kind not in scheme.model_kinds else f"it runs: {scheme.description}")
+        raise BadInput(f"scheme {scheme.name} does not run case {case.name}; {why}")
     frames = choose_frames(steps, case.model.n_dof) if cell.frames is None else cell.frames
     try:
         traj = scheme.solve(case, dt, steps, frames=frames, rtol=cell.rtol, atol=cell.atol,
@@ -202,6 +204,7 @@ def run_cell(cell: Cell) -> tuple[dict[str, Any], pd.DataFrame]:
         reason=traj.reason, failed_step=traj.failed_step, wall_time_s=traj.wall_time_s,
         compile_time_s=traj.compile_time_s, repeats=traj.repeats,
         newton_iterations=traj.stats.get("newton_iterations"),
+        jacobian_updates=traj.stats.get("jacobian_updates"),
         num_steps=traj.stats.get("num_steps"), rhs_evals=traj.stats.get("rhs_evals"),
         temporal_order=scheme.temporal_order, symplectic=scheme.symplectic,
     )

@@ -35,6 +35,7 @@ COLUMNS: dict[str, str] = {
     "volume_error": "volume / constraint residual (fluid models with a volume constraint)",
     "error_vs_reference": "max-norm error of the final configuration against a reference run",
     "newton_iterations": "mean Newton iterations per step (implicit schemes)",
+    "jacobian_updates": "mean Jacobian evaluations + factorizations per step (implicit schemes)",
     "num_steps": "steps actually taken (adaptive runs may differ from 'steps')",
     "rhs_evals": "right-hand-side (or residual) evaluations, where the scheme counts them",
     "temporal_order": "declared temporal order of the scheme",

@@ -26,6 +26,7 @@ from typing import ClassVar
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from vibench._interfaces import AbstractModel
 
@@ -76,6 +77,9 @@ class PlanarRod(AbstractModel):
 
     def lagrangian(self, q, v, prm):
         return self.kinetic(v, prm) - self.potential(q, prm)
+
+    def blocks(self):
+        return np.arange(self.n_dof).reshape(self.nodes, 3)
 
     # --- structured overrides (tests compare them with the AD defaults) ---
     def mass_matrix(self, q, prm):

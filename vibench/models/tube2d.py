@@ -103,6 +103,25 @@ class PlanarTube(AbstractModel):
     def static_key(self) -> tuple:
         return (type(self).__name__, self.nodes, self.inlet, self.outlet, self.labels)
 
+    def blocks(self):
+        """Node k: its free coordinates, its label (k >= 1), the multiplier of segment k - 1.
+
+        The multiplier goes with the segment's far node, whose label enters the
+        constraint with weight 1/h: every diagonal block is then a
+        non-singular saddle-point block, which block elimination without
+        pivoting between blocks needs.
+        """
+        if not self.labels:
+            return None  # the eliminated labels are cumulative sums: dense coupling
+        n, rows = self.nodes, []
+        for k in range(n):
+            row = list(np.nonzero(self.free_index // 3 == k)[0])
+            if k >= 1:
+                row += [self.n_rod + k - 1, self.n_dof + k - 1]
+            rows.append(row)
+        width = max(len(r) for r in rows)
+        return np.array([r + [-1] * (width - len(r)) for r in rows])
+
     # --- configuration ------------------------------------------------------
     @property
     def h(self) -> float:

@@ -1,0 +1,162 @@
+"""Block-tridiagonal Jacobians: the models' structure claims and the solver.
+
+A model that declares ``blocks()`` claims that, node by node, its Lagrangian
+Hessians, forces and constraint Jacobian couple neighbouring nodes only.  The
+claim is checked here against dense automatic differentiation on a generic
+state; a wrong claim would make the colored products mix columns silently.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from vibench import _interfaces
+from vibench._newton import newton_solve
+from vibench._runner import make_case
+from vibench._structured import (
+    BlockPattern,
+    chord_newton,
+    empty_factors,
+    factor,
+    solve,
+    solve_linear,
+)
+
+MODELS = [
+    ("free-rod-2d", 6, {}),
+    ("cantilever-flutter", 6, {}),
+    ("collapsible-tube", 6, {}),
+    ("supported-pipe", 6, {"ends": "pinned-pinned"}),
+    ("supported-pipe", 6, {"ends": "clamped-clamped"}),
+    ("supported-pipe", 6, {"ends": "clamped-pinned"}),
+]
+
+
+def _coupled(model, prm, m):
+    """z = [q; lam] -> every derivative a step or a KKT solve differentiates."""
+    n = model.n_dof
+
+    def f(z):
+        q, lam = z[:n], z[n:]
+        v = 0.7 * q + 0.1
+        out = (jax.grad(model.lagrangian, argnums=0)(q, v, prm)
+               + jax.grad(model.lagrangian, argnums=1)(q, v, prm) + model.force(q, v, prm))
+        if not m:
+            return out
+        _, vjp = jax.vjp(lambda x: model.constraints(x, prm), q)
+        return jnp.concatenate([out + vjp(lam)[0], model.constraints(q, prm)])
+
+    return f
+
+
+def _state(case):
+    q, v = case.initial_state()
+    rng = np.random.default_rng(3)
+    return jnp.asarray(q + 1e-2 * rng.standard_normal(q.size))
+
+
+@pytest.mark.parametrize("name, nodes, params", MODELS)
+def test_declared_blocks_hold_and_colored_products_recover_the_jacobian(name, nodes, params):
+    case = make_case(name, nodes, params)
+    model = case.model
+    prm = {k: jnp.asarray(v, jnp.float64) for k, v in case.model_params().items()}
+    q = _state(case)
+    g = model.constraints(q, prm)
+    m = 0 if g is None else g.shape[0]
+    pattern = model.pattern(model.n_dof + m)
+    assert pattern is not None
+    z = jnp.concatenate([q, 0.3 + 0.01 * jnp.arange(m, dtype=jnp.float64)])
+    f = _coupled(model, prm, m)
+    blocked = pattern.wrap(f)
+    y = pattern.to_blocks(z)
+    dense = np.asarray(jax.jit(jax.jacfwd(blocked))(y)).reshape(y.size, y.size)
+    band = np.zeros_like(dense, dtype=bool)
+    b = pattern.b
+    for k in range(pattern.nb):
+        lo, hi = max(0, (k - 1) * b), min(y.size, (k + 2) * b)
+        band[k * b:(k + 1) * b, lo:hi] = True
+    scale = np.abs(dense).max()
+    assert np.abs(dense[~band]).max(initial=0.0) <= 1e-14 * scale, "coupling beyond neighbours"
+    recovered = pattern.dense(jax.jit(lambda y: pattern.jacobian(blocked, y))(y))
+    np.testing.assert_allclose(recovered, dense, rtol=0, atol=1e-12 * scale)
+
+
+def _random_blocks(nb, b, saddle, seed=0):
+    rng = np.random.default_rng(seed)
+    diag = rng.standard_normal((nb, b, b)) + 4.0 * np.eye(b)
+    if saddle:  # a zero diagonal entry, as a multiplier's row has
+        diag[:, -1, -1] = 0.0
+    lower = 0.5 * rng.standard_normal((nb, b, b))
+    upper = 0.5 * rng.standard_normal((nb, b, b))
+    lower[-1] = upper[-1] = 0.0
+    return tuple(jnp.asarray(a) for a in (diag, lower, upper)), rng.standard_normal((nb, b))
+
+
+@pytest.mark.parametrize("saddle", [False, True])
+def test_block_thomas_solves_like_a_dense_solve(saddle):
+    nb, b = 7, 5
+    blocks, rhs = _random_blocks(nb, b, saddle)
+    pattern = BlockPattern(np.arange(nb * b).reshape(nb, b), nb * b)
+    x = np.asarray(solve(factor(blocks), jnp.asarray(rhs))).reshape(-1)
+    dense = pattern.dense(blocks)
+    expect = np.linalg.solve(dense, rhs.reshape(-1))
+    np.testing.assert_allclose(x, expect, rtol=1e-12, atol=1e-12 * np.abs(expect).max())
+
+
+def test_solve_linear_with_padding_matches_dense():
+    # 8 unknowns in blocks of 3 with one short block
+    blocks = np.array([[0, 1, -1], [2, 3, 4], [5, 6, 7]])
+    pattern = BlockPattern(blocks, 8)
+    rng = np.random.default_rng(1)
+    a = rng.standard_normal((8, 8)) + 5 * np.eye(8)
+    node = np.array([0, 0, 1, 1, 1, 2, 2, 2])
+    a[np.abs(node[:, None] - node[None, :]) > 1] = 0.0
+    rhs = rng.standard_normal(8)
+    x = solve_linear(pattern, lambda v: jnp.asarray(a) @ v, jnp.asarray(rhs))
+    np.testing.assert_allclose(np.asarray(x), np.linalg.solve(a, rhs), rtol=1e-12)
+
+
+def test_chord_newton_reaches_the_dense_newton_root():
+    n = 12
+    pattern = BlockPattern(np.arange(n).reshape(4, 3), n)
+    c = jnp.linspace(0.5, 1.5, n)
+
+    def residual(x):  # nearest-neighbour nonlinear chain
+        lap = jnp.concatenate([x[:3], x[3:] - x[:-3]])
+        return 3.0 * x + jnp.sin(lap) + 0.2 * x**3 - c
+
+    x_dense, _, ok_dense = newton_solve(residual, jnp.zeros(n), tol=1e-14)
+    y, its, ok, _, refreshed, _ = chord_newton(
+        pattern.wrap(residual), pattern, jnp.zeros((4, 3)), empty_factors(pattern),
+        jnp.asarray(False), 1.0, tol=1e-14, maxiter=50, measured=n)
+    assert bool(ok_dense) and bool(ok)
+    np.testing.assert_allclose(np.asarray(pattern.from_blocks(y)), np.asarray(x_dense),
+                               rtol=0, atol=1e-13)
+    assert 1 <= int(refreshed) <= int(its)
+
+
+@pytest.mark.parametrize("blocks, size", [([[0, 1], [1, 2]], 3), ([[0, 1], [2, -1]], 4),
+                                          ([0, 1, 2], 3)])
+def test_pattern_rejects_a_layout_that_is_not_a_partition(blocks, size):
+    with pytest.raises(ValueError):
+        BlockPattern(blocks, size)
+
+
+@pytest.mark.parametrize("name, nodes, params", MODELS[1:3])
+def test_structured_kkt_solve_matches_the_dense_one(name, nodes, params, monkeypatch):
+    case = make_case(name, nodes, params)
+    model = case.model
+    prm = {k: jnp.asarray(v, jnp.float64) for k, v in case.model_params().items()}
+    q = _state(case)
+    v = jnp.asarray(np.random.default_rng(2).standard_normal(q.size))
+    monkeypatch.setattr(_interfaces, "DENSE_KKT", 0)  # the structured path at any size
+    a = jax.jit(model.acceleration)(q, v, prm)
+    m = model.constraints(q, prm).shape[0]
+    model._patterns[model.n_dof + m] = None  # the dense path
+    a_dense = jax.jit(model.acceleration)(q, v, prm)
+    del model._patterns[model.n_dof + m]
+    np.testing.assert_allclose(np.asarray(a), np.asarray(a_dense), rtol=1e-10,
+                               atol=1e-10 * float(np.abs(a_dense).max()))
