@@ -4,9 +4,11 @@ free-rod-2d long-time conservation (the figures the issue asks for)."""
 import pytest
 
 from vibench import _registry
-from vibench._runner import Cell, run_cell
+from vibench._runner import Cell, make_case, run_cell
 
-SCHEMES = _registry.names("scheme")
+# every scheme that runs the seed's case (a peer code may run one case only)
+SCHEMES = [s for s in _registry.names("scheme")
+           if _registry.scheme(s).supports(make_case("stretch3", None, {}))]
 
 
 @pytest.mark.parametrize("scheme", SCHEMES)
