@@ -1,8 +1,11 @@
 """Every command a developer or CI runs: ``nox -s tests`` (default), bench, report, lint."""
 
+import glob
 import os
 
 import nox
+
+HERE = os.path.dirname(os.path.abspath(__file__))
 
 nox.options.sessions = ["tests"]
 nox.options.reuse_existing_virtualenvs = True
@@ -23,11 +26,31 @@ def tests(session):
     session.run("pytest", *session.posargs, env=ENV)
 
 
+#: ``nox -s bench -- --compare`` fails when a benchmark's best time (the least
+#: noisy statistic on a shared machine) is this much slower than the stored run
+COMPARE_FAIL = "min:25%"
+
+
 @nox.session
 def bench(session):
-    """The default benchmark: results table, provenance and report under reports/bench/."""
-    session.install("-e", ".")
-    session.run("vibench", "bench", *session.posargs, env=ENV)
+    """The default benchmark (table, provenance, report under reports/bench/), then the
+    speed benchmarks, saved under reports/benchmarks/.  ``-- --compare``: compare them
+    with the previous stored run and fail on a regression beyond ``COMPARE_FAIL``; other
+    arguments go to ``vibench bench``."""
+    compare = "--compare" in session.posargs
+    args = [a for a in session.posargs if a != "--compare"]
+    # the peer code (pyelastica) is an optional plug-in: installed for the bench only
+    session.install("-e", ".[test,peer]")
+    session.run("vibench", "bench", *args, env=ENV)
+    speed = ["pytest", "tests/benchmarks", "-m", "speed", "-p", "no:cacheprovider",
+             "--benchmark-storage=file://reports/benchmarks", "--benchmark-autosave",
+             "--benchmark-json=reports/benchmarks/latest.json", "--benchmark-columns=min,mean,max"]
+    stored = sorted(glob.glob(os.path.join(HERE, "reports", "benchmarks", "*", "*.json")))
+    if compare and stored:
+        speed += ["--benchmark-compare", f"--benchmark-compare-fail={COMPARE_FAIL}"]
+    elif compare:
+        session.log("no stored benchmark run to compare with: this run becomes the first")
+    session.run(*speed, env=ENV)
 
 
 @nox.session

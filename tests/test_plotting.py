@@ -313,3 +313,111 @@ def test_tube_charts_on_empty_frames():
             assert isinstance(fig, Figure)
             fig.savefig(io.BytesIO(), format="png")
     assert plotting.largest_stable_dt(empty).empty
+
+
+# --- scaling and long-time studies -------------------------------------------------------
+
+
+def scaling_df():
+    rows = []
+    for scheme, power in (("spacetime-vi", 1.0), ("diffrax-tsit5", 2.0)):
+        for nodes in (32, 64, 128):
+            rows.append({"scheme": scheme, "nodes": nodes, "status": "ok", "steps": 1000,
+                         "num_steps": 1000, "wall_time_s": 1e-3 * (nodes / 32) ** power})
+    rows.append({"scheme": "diffrax-tsit5", "nodes": 256, "status": "failed", "steps": 1000,
+                 "num_steps": np.nan, "wall_time_s": np.nan})
+    return pd.DataFrame(rows)
+
+
+def long_time_df():
+    rows = []
+    for dt, energy, wall in ((2.5e-4, 5e-4, 1.0), (1e-4, 3e-5, 2.0)):
+        rows.append({"scheme": "spacetime-vi", "dt": dt, "rtol": np.nan, "status": "ok",
+                     "wall_time_s": wall, "energy_error": energy,
+                     "error_vs_reference": 10 * energy})
+    for rtol, energy, wall in ((1e-5, 1e-3, 0.5), (1e-7, 1e-6, 3.0), (1e-9, 0.0, 9.0)):
+        rows.append({"scheme": "diffrax-tsit5", "dt": 1e-4, "rtol": rtol, "status": "ok",
+                     "wall_time_s": wall, "energy_error": energy,
+                     "error_vs_reference": rtol})
+    rows.append({"scheme": "diffrax-tsit5", "dt": 1e-3, "rtol": np.nan, "status": "ok",
+                 "wall_time_s": 0.2, "energy_error": 1e-2, "error_vs_reference": 1e-1})
+    rows.append({"scheme": "spacetime-vi", "dt": 1e-3, "rtol": np.nan, "status": "unstable",
+                 "wall_time_s": 0.1, "energy_error": np.nan, "error_vs_reference": np.nan})
+    return pd.DataFrame(rows)
+
+
+def test_ls_slope_of_cost_against_nodes():
+    nodes = np.array([32, 64, 128, 256, 512])
+    assert plotting.ls_slope(nodes, 3e-6 * nodes) == pytest.approx(1.0)
+    assert plotting.ls_slope(nodes, 3e-6 * nodes**1.5) == pytest.approx(1.5)
+    assert np.isnan(plotting.ls_slope(nodes, np.full(5, np.nan)))
+
+
+def test_per_step_time_falls_back_to_steps():
+    df = pd.DataFrame({"wall_time_s": [1.0, 1.0, 1.0], "steps": [100, 100, np.nan],
+                       "num_steps": [50, np.nan, np.nan]})
+    per = plotting.per_step_time(df)
+    assert per[0] == pytest.approx(0.02) and per[1] == pytest.approx(0.01) and np.isnan(per[2])
+    assert plotting.per_step_time(pd.DataFrame({"wall_time_s": [1.0]})).isna().all()
+
+
+def test_scaling_chart_lines_and_slope_one_guide():
+    fig = plotting.scaling_chart(scaling_df(), title="scaling")
+    (ax,) = fig.axes
+    assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    assert set(lines) == {"diffrax-tsit5 (1 not ok)", "spacetime-vi", "slope 1 (cost ∝ N)"}
+    vi = lines["spacetime-vi"]
+    assert list(vi.get_xdata()) == [32, 64, 128]
+    assert vi.get_ydata() == pytest.approx([1.0, 2.0, 4.0])  # microseconds per step
+    assert len(lines["diffrax-tsit5 (1 not ok)"].get_xdata()) == 3  # the failed N is not drawn
+    guide = lines["slope 1 (cost ∝ N)"]
+    x, y = guide.get_xdata(), guide.get_ydata()
+    assert guide.get_linestyle() == "--"
+    assert np.log(y[-1] / y[0]) / np.log(x[-1] / x[0]) == pytest.approx(1.0)
+    assert vi.get_color() == plotting.scheme_color("spacetime-vi")
+    assert vi.get_marker() == plotting.scheme_marker("spacetime-vi")
+
+
+def test_long_time_chart_styles_target_and_not_ok_note():
+    fig = plotting.long_time_chart(long_time_df(), title="stiff rod")
+    energy, traj = fig.axes
+    assert all(ax.get_xscale() == "log" and ax.get_yscale() == "log" for ax in fig.axes)
+    lines = {ln.get_label(): ln for ln in energy.get_lines()}
+    fixed, adaptive = lines["diffrax-tsit5, fixed"], lines["diffrax-tsit5, adaptive"]
+    assert fixed.get_linestyle() == "-" and adaptive.get_linestyle() == "--"
+    assert len(adaptive.get_xdata()) == 3
+    assert adaptive.get_ydata()[-1] == pytest.approx(1e-17)  # an exact zero on the log axis
+    vi = lines["spacetime-vi (1 unstable/failed)"]
+    assert vi.get_linestyle() == "-" and list(vi.get_xdata()) == [1.0, 2.0]  # unstable: left out
+    target = lines["target 0.0001"]
+    assert target.get_linestyle() == ":" and list(target.get_ydata()) == [1e-4, 1e-4]
+    assert "target 0.0001" not in [ln.get_label() for ln in traj.get_lines()]
+    assert not energy.collections and not traj.collections  # no hollow markers
+    notes = [t.get_text() for ax in fig.axes for t in ax.texts]
+    assert notes.count("1 run not ok: not drawn") == 2
+    legend = [t.get_text() for t in traj.get_legend().get_texts()]
+    assert legend.count("target 0.0001") == 1 and "diffrax-tsit5, adaptive" in legend
+    assert energy.get_ylabel() == plotting.ENERGY_LABELS["energy_error"]
+
+
+def test_long_time_chart_energy_balance_column():
+    df = long_time_df().rename(columns={"energy_error": "energy_balance_error"})
+    energy, _ = plotting.long_time_chart(df, energy_col="energy_balance_error").axes
+    assert energy.get_title() == "energy balance"
+    assert energy.get_ylabel() == plotting.ENERGY_LABELS["energy_balance_error"]
+    assert len(energy.get_lines()) == 4  # three series and the target
+
+
+def test_scaling_and_long_time_charts_on_empty_or_failed_frames():
+    failed = long_time_df().assign(status="failed")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for fig in (plotting.scaling_chart(pd.DataFrame()), plotting.long_time_chart(
+                pd.DataFrame()), plotting.scaling_chart(scaling_df().assign(status="failed")),
+                plotting.long_time_chart(failed)):
+            assert isinstance(fig, Figure)
+            fig.savefig(io.BytesIO(), format="png")
+    assert plotting.scaling_points(pd.DataFrame()).empty
+    texts = [t.get_text() for t in plotting.long_time_chart(failed).axes[0].texts]
+    assert "no successful runs with this measure and a time" in texts

@@ -322,3 +322,198 @@ def test_empty_store_with_stability_csv(tmp_path):
     written = write_report(tmp_path)
     assert "No results yet." in written["report.md"].read_text(encoding="utf-8")
     assert "figures/critical-speed-beta.png" in written
+
+
+# --- scaling and long-time studies -------------------------------------------------------
+
+
+def _scaling_rows(jacobian=True):
+    """Per-step time c N for spacetime-vi, c N^2 for diffrax-tsit5; kvaerno5 to N=64."""
+    rows = []
+    for scheme, c, power, cap in (("spacetime-vi", 1e-7, 1.0, 512),
+                                  ("diffrax-tsit5", 1e-8, 2.0, 512),
+                                  ("diffrax-kvaerno5", 1e-6, 3.0, 64)):
+        for nodes in (32, 64, 128, 256, 512):
+            if nodes > cap:
+                continue
+            row = {"scheme": scheme, "nodes": nodes, "dt": 1e-5, "steps": 1000,
+                   "num_steps": 1000, "status": "ok", "wall_time_s": 1000 * c * nodes**power,
+                   "compile_time_s": 2.0 if nodes == 32 else 4.0}
+            if scheme != "diffrax-tsit5":
+                row |= {"newton_iterations": 2.0, "jacobian_updates": 0.5}
+            rows.append(row)
+    rows[0]["num_steps"] = None  # falls back to 'steps'
+    rows.append({"scheme": "spacetime-vi", "nodes": 1024, "dt": 1e-5, "steps": 1000,
+                 "status": "failed", "wall_time_s": None})
+    df = pd.DataFrame(rows)
+    return df if jacobian else df.drop(columns="jacobian_updates")
+
+
+def test_scaling_table_slope_ratio_and_node_step():
+    table = _report.scaling_table(_scaling_rows()).set_index("scheme")
+    assert list(table.columns[:5]) == ["N=32", "N=64", "N=128", "N=256", "N=512"]
+    assert "N=1024" not in table.columns  # the failed run has no time
+    vi, tsit, kv = (table.loc[s] for s in ("spacetime-vi", "diffrax-tsit5", "diffrax-kvaerno5"))
+    assert vi["N=32"] == pytest.approx(1e-7 * 32 * 1e6)  # microseconds per step
+    assert vi["slope"] == pytest.approx(1.0) and tsit["slope"] == pytest.approx(2.0)
+    assert kv["slope"] == pytest.approx(3.0) and np.isnan(kv["N=128"])
+    ratio = "vs diffrax-tsit5 at N=128"
+    assert vi[ratio] == pytest.approx(1e-7 * 128 / (1e-8 * 128**2))
+    assert tsit[ratio] == pytest.approx(1.0) and np.isnan(kv[ratio])
+    assert vi["largest N"] == 512 and kv["largest N"] == 64
+    assert vi["ns/node-step at largest N"] == pytest.approx(100.0)  # 1e-7 s per node
+    assert kv["Newton its/step"] == 2.0 and kv["Jacobian updates/step"] == 0.5
+    assert np.isnan(tsit["Newton its/step"]) and np.isnan(tsit["Jacobian updates/step"])
+    assert vi["compile (mean) [s]"] == pytest.approx((2.0 + 4 * 4.0 + 0) / 5)
+
+
+def test_scaling_table_old_tables_and_missing_reference():
+    rows = _scaling_rows(jacobian=False)
+    rows = rows[rows["scheme"] != "diffrax-tsit5"]
+    table = _report.scaling_table(rows).set_index("scheme")
+    assert table["Jacobian updates/step"].isna().all()
+    assert table["vs diffrax-tsit5 at N=128"].isna().all()
+    assert table.loc["spacetime-vi", "slope"] == pytest.approx(1.0)
+    empty = _report.scaling_table(pd.DataFrame())
+    assert empty.empty and "slope" in empty.columns
+    md = markdown_table(_report.scaling_table(rows.assign(status="failed")))
+    assert "| spacetime-vi | — | — |" in md
+
+
+def _long_time_rows():
+    """A stiff-rod-like grid: energy errors and wall times chosen per run."""
+    rows = []
+
+    def add(scheme, energy, wall, dt=1e-4, rtol=None, status="ok"):
+        rows.append({"scheme": scheme, "dt": dt, "rtol": rtol, "status": status,
+                     "nodes": 32, "steps": round(28.1 / dt), "num_steps": round(28.1 / dt),
+                     "t_final": 28.1, "wall_time_s": wall, "energy_error": energy,
+                     "error_vs_reference": 10 * energy if energy is not None else None})
+
+    for dt, e, w in ((2.5e-4, 5e-4, 1.0), (1.6e-4, 8e-5, 1.5), (1e-4, 3e-5, 2.5)):
+        add("spacetime-vi", e, w, dt=dt)
+    add("spacetime-vi", None, 0.3, dt=1e-3, status="unstable")
+    add("symplectic-euler", 9e-5, 6.0, dt=1e-4)
+    for rtol, e, w in ((1e-5, 2e-3, 1.0), (1e-7, 5e-5, 4.0), (1e-9, 1e-8, 9.0)):
+        add("diffrax-tsit5", e, w, rtol=rtol)
+    add("diffrax-heun", 4e-3, 3.0, dt=1e-4)
+    add("diffrax-dopri5", None, None, rtol=1e-6, status="failed")
+    for dt, e, w in ((1e-4, 2.7e-3, 2.0), (5e-5, 2.6e-3, 4.0)):
+        add("pyelastica-verlet", e, w, dt=dt)
+    return pd.DataFrame(rows)
+
+
+def test_equal_accuracy_picks_cheapest_under_target():
+    table = _report.equal_accuracy_table(_long_time_rows()).set_index("scheme")
+    assert list(table.columns) == ["dt or rtol", "num_steps", "wall_time_s", "energy_error",
+                                   "error_vs_reference", "target"]
+    vi = table.loc["spacetime-vi"]
+    assert vi["dt or rtol"] == "dt=0.00016" and vi["wall_time_s"] == 1.5
+    assert vi["energy_error"] == 8e-5 and vi["target"].startswith("reached")
+    assert table.loc["diffrax-tsit5", "dt or rtol"] == "rtol=1e-07"
+    assert table.loc["diffrax-tsit5", "wall_time_s"] == 4.0
+    heun = table.loc["diffrax-heun"]
+    assert heun["target"] == "not reached: best energy error shown"
+    assert heun["energy_error"] == 4e-3
+    peer = table.loc["pyelastica-verlet"]  # best energy error, not the cheapest run
+    assert peer["energy_error"] == 2.6e-3 and peer["dt or rtol"] == "dt=5e-05"
+    dopri = table.loc["diffrax-dopri5"]
+    assert dopri["target"].startswith("not reached: no ok run") and pd.isna(dopri["wall_time_s"])
+
+
+def test_equal_accuracy_summary_ratios_and_peer_at_equal_dt():
+    text = _report.equal_accuracy_summary(_long_time_rows())
+    # cheapest variational 1.5 s (spacetime-vi) over cheapest diffrax 4 s (tsit5)
+    assert "takes 0.375 times the wall time of the cheapest diffrax run" in text
+    assert "`spacetime-vi` (dt=0.00016, 1.5 s, energy_error 8e-05)" in text
+    assert "`pyelastica-verlet` never reaches energy_error <= 0.0001" in text
+    assert ("at dt = 0.0001: `pyelastica-verlet` 0.0027, `spacetime-vi` 3e-05, "
+            "`symplectic-euler` 9e-05") in text
+    assert "dt = 5e-05" not in text  # no variational run at the peer's smaller dt
+
+
+def test_equal_accuracy_summary_when_peer_reaches_and_variational_not():
+    rows = _long_time_rows()
+    peer = rows["scheme"] == "pyelastica-verlet"
+    rows.loc[peer, "energy_error"] = [5e-5, 2e-5]
+    text = _report.equal_accuracy_summary(rows)
+    assert "Against the peer `pyelastica-verlet`" in text and "ratio 0.75" in text
+    var = rows["scheme"].str.startswith(("spacetime-vi", "symplectic-euler"))
+    rows.loc[var, "energy_error"] = 1e-2
+    text = _report.equal_accuracy_summary(rows)
+    assert "No variational scheme reaches energy_error <= 0.0001" in text
+    assert "no variational scheme does" in text and "times the wall time" not in text
+    assert _report.equal_accuracy_summary(pd.DataFrame()) == "No runs to compare."
+    assert _report.equal_accuracy_table(pd.DataFrame()).empty
+
+
+def test_energy_measure_of_open_and_closed_cases():
+    rows = _long_time_rows()
+    assert _report.energy_measure("free-rod-2d", rows) == "energy_error"
+    assert _report.energy_measure("cantilever-flutter", rows) == "energy_balance_error"
+    balance = rows.rename(columns={"energy_error": "energy_balance_error"})
+    assert _report.energy_measure("some-open-case", balance) == "energy_balance_error"
+
+
+def _speed_store(path):
+    store = ResultStore(path)
+    for scheme in ("spacetime-vi", "diffrax-tsit5"):
+        _add(store, _history(1e-9), study="long", case="free-rod-2d", scheme=scheme, nodes=8,
+             dt=0.01, steps=1000, status="ok", wall_time_s=0.2, energy_error=1e-9)
+    for row in _scaling_rows().to_dict("records"):
+        _add(store, study="scaling", case="free-rod-2d", **row)
+    for row in _long_time_rows().to_dict("records"):
+        _add(store, study="long-time", case="free-rod-2d", **row)
+    for row in _long_time_rows().to_dict("records"):
+        if row["scheme"] == "pyelastica-verlet":
+            continue  # the peer runs the free rod only
+        row["energy_balance_error"] = row.pop("energy_error")
+        _add(store, study="long-time", case="cantilever-flutter", **row)
+    return store
+
+
+def test_report_scaling_and_long_time_sections(tmp_path):
+    written = write_report(_speed_store(tmp_path / "out").out_dir)
+    assert {"figures/free-rod-2d-scaling.png", "figures/free-rod-2d-long-time.png",
+            "figures/cantilever-flutter-long-time.png"} <= set(written)
+    md = written["report.md"].read_text(encoding="utf-8")
+    rod = md.split("## Case `free-rod-2d`")[1]
+    cant = md.split("## Case `cantilever-flutter`")[1].split("## Case")[0]
+    # after the existing studies of the same case: long, then scaling, then long-time
+    assert rod.index("study `long`") < rod.index("study `scaling`") < rod.index(
+        "study `long-time`")
+    assert "compile time is excluded" in md.lower() and "one run of the bench on one machine" in md
+    assert "| spacetime-vi | 3.2 | 6.4 | 12.8 | 25.6 | 51.2 | 1 |" in rod
+    assert "The energy of `pyelastica-verlet` is that of its own discretization" in rod
+    assert "pyelastica-verlet" not in cant
+    assert "`energy_balance_error` <= 0.0001" in cant and "| energy_balance_error |" in cant
+    assert "takes 0.375 times the wall time" in cant
+    assert "Runs that did not succeed" in rod  # failed long-time runs are listed
+
+
+def test_report_without_new_studies_has_no_sections(store):
+    md = write_report(store.out_dir)["report.md"].read_text(encoding="utf-8")
+    assert "study `scaling`" not in md and "study `long-time`" not in md
+    assert not any(p.name.endswith(("-scaling.png", "-long-time.png"))
+                   for p in (store.out_dir / "figures").iterdir())
+
+
+def test_report_new_studies_all_failed_or_partial(tmp_path):
+    store = ResultStore(tmp_path)
+    for row in _scaling_rows(jacobian=False).to_dict("records"):
+        _add(store, study="scaling", case="free-rod-2d", **(row | {"status": "failed"}))
+    for row in _long_time_rows().to_dict("records"):
+        _add(store, study="long-time", case="free-rod-2d", **(row | {"status": "failed"}))
+    store.add({"cell_id": "bare", "case": "cantilever-flutter", "study": "long-time"})
+    written = write_report(tmp_path)
+    md = written["report.md"].read_text(encoding="utf-8")
+    assert "No successful runs with a wall time." in md
+    assert "figures/free-rod-2d-scaling.png" not in written
+    assert "No variational scheme has an ok run with an energy error." in md
+    assert "figures/cantilever-flutter-long-time.png" in written
+
+
+def test_equal_accuracy_summary_without_baselines():
+    rows = _long_time_rows()
+    rows = rows[rows["scheme"] == "spacetime-vi"]
+    assert _report.equal_accuracy_summary(rows) == "No diffrax scheme ran here: no ratio."

@@ -30,12 +30,94 @@ from __future__ import annotations
 from vibench._runner import Cell
 
 #: the implicit baseline costs ~15 ms per step on the 32-node rod (dense Newton
-#: on 192 unknowns, five stages): its fixed-step runs stop at 2000 steps
-EXPENSIVE = {"diffrax-kvaerno5": 2000}
+#: on 192 unknowns, five stages): its fixed-step runs stop at 1000 steps
+EXPENSIVE = {"diffrax-kvaerno5": 1000}
 
-SCHEMES = ("spacetime-vi", "symplectic-euler", "diffrax-heun", "diffrax-tsit5",
-           "diffrax-dopri5", "diffrax-dopri8", "diffrax-kvaerno5")
+SCHEMES = ("spacetime-vi", "spacetime-vi-midpoint", "symplectic-euler", "diffrax-heun",
+           "diffrax-tsit5", "diffrax-dopri5", "diffrax-dopri8", "diffrax-kvaerno5")
 DIFFRAX = tuple(s for s in SCHEMES if s.startswith("diffrax-"))
+#: peer codes (optional plug-ins): in the free-rod studies when installed
+PEERS = ("pyelastica-verlet",)
+
+
+def installed_peers() -> tuple[str, ...]:
+    """The peers whose plug-in is registered and whose package imports."""
+    from vibench import _registry
+    from vibench._runner import make_case
+
+    case = make_case("free-rod-2d", 8, {})
+    return tuple(p for p in PEERS if p in _registry.names("scheme")
+                 and _registry.scheme(p).supports(case))
+
+
+#: per-step cost against nodes: free-rod-2d at a dt stable for every explicit
+#: scheme up to 512 nodes, compile excluded (the implicit baseline's dense Newton
+#: is O(n^3): to 64 nodes)
+SCALING_NODES = (32, 64, 128, 256, 512)
+SCALING_DT, SCALING_STEPS = 1e-5, 1000
+SCALING_CAP = {"diffrax-kvaerno5": 64}
+#: the implicit baseline's steps in the scaling study (~15 ms per step at 32 nodes)
+SCALING_STEPS_CAP = {"diffrax-kvaerno5": 100}
+
+#: the stiff rod of the long-time study: EA/EI = GA/EI = 1e4, unstretched start,
+#: over 100 periods of the lowest free-free bending mode (omega = 4.7300^2)
+STIFF = (("EA", 1e4), ("GA", 1e4), ("stretch", 0.0))
+STIFF_NODES = 32
+STIFF_T = 100 * 2 * 3.141592653589793 / 4.730040744862704**2
+#: fixed steps per scheme (largest first) and tolerances of the adaptive baselines
+STIFF_DTS = {
+    "spacetime-vi": (2.5e-4, 1.6e-4, 1e-4),
+    "spacetime-vi-midpoint": (1e-3, 5e-4, 2.5e-4),
+    "symplectic-euler": (1e-4, 5e-5),
+    "diffrax-heun": (1e-4,),
+    "pyelastica-verlet": (1e-4, 5e-5),
+}
+STIFF_TOLS = {"diffrax-tsit5": (1e-5, 1e-6, 1e-7), "diffrax-dopri5": (1e-6,),
+              "diffrax-dopri8": (1e-8,)}
+#: the cantilever below flutter (0.8 u_cf, TUBE setup): 5 periods of its slow mode
+CANTILEVER_FACTOR, CANTILEVER_T = 0.8, 3.0
+CANTILEVER_DTS = {
+    "spacetime-vi": (2.5e-4, 1e-4),
+    "spacetime-vi-midpoint": (4e-3, 1e-3, 2.5e-4),
+    "symplectic-euler": (1e-4,),
+}
+CANTILEVER_TOLS = {"diffrax-tsit5": (1e-6, 1e-8), "diffrax-dopri5": (1e-6,)}
+
+
+def scaling_cells(schemes, quick: bool = False) -> list[Cell]:
+    nodes = SCALING_NODES[:2] if quick else SCALING_NODES
+    steps = 100 if quick else SCALING_STEPS
+    return [Cell("free-rod-2d", s, nodes=n, dt=SCALING_DT,
+                 steps=min(steps, SCALING_STEPS_CAP.get(s, steps)), frames=2, study="scaling")
+            for s in schemes for n in nodes if n <= SCALING_CAP.get(s, n)]
+
+
+def long_time_cells(schemes, quick: bool = False) -> list[Cell]:
+    """Long-time work-precision: stiff rod and cantilever, each run against a reference."""
+    cells = []
+    stiff_t = STIFF_T / 100 if quick else STIFF_T
+
+    def add(case, s, dts, tols, t_final, nodes, params):
+        for dt in dts.get(s, ())[:1] if quick else dts.get(s, ()):
+            cells.append(Cell(case, s, nodes=nodes, dt=dt, steps=int(round(t_final / dt)),
+                              params=params, reference=True, frames=201, study="long-time"))
+        for tol in tols.get(s, ())[:1] if quick else tols.get(s, ()):
+            cells.append(Cell(case, s, nodes=nodes, dt=1e-4, steps=int(round(t_final / 1e-4)),
+                              params=params, rtol=tol, atol=tol, reference=True, frames=201,
+                              study="long-time"))
+
+    nodes = 8 if quick else STIFF_NODES
+    for s in schemes:
+        add("free-rod-2d", s, STIFF_DTS, STIFF_TOLS, stiff_t, nodes, STIFF)
+    if quick:  # the quick grid: the rod only
+        return cells
+    u = round(CANTILEVER_FACTOR * flutter_speed(TUBE_NODES), 6)
+    params = TUBE + (("amplitude", 0.05), ("u", u))
+    for s in schemes:
+        if s not in PEERS:
+            add("cantilever-flutter", s, CANTILEVER_DTS, CANTILEVER_TOLS, CANTILEVER_T, TUBE_NODES,
+                params)
+    return cells
 
 
 #: time-integration setup of the tube studies (see the module docstring)
@@ -44,7 +126,7 @@ TUBE_NODES = 12
 FLUTTER_BETA = 0.2
 FLUTTER_DTS = (1e-4, 2.5e-4)
 FLUTTER_T = 1.5
-DT_LIMIT_NODES = (6, 12, 24)
+DT_LIMIT_NODES = (6, 24)
 #: the quick grid's tube cells: one scheme
 QUICK_TUBE = ("spacetime-vi",)
 
@@ -63,7 +145,7 @@ def tube_cells(quick: bool = False, schemes: tuple[str, ...] = SCHEMES) -> list[
     if quick:
         schemes = tuple(s for s in schemes if s in QUICK_TUBE)
     nodes = 6 if quick else TUBE_NODES
-    steps = 200 if quick else 10_000
+    steps = 200 if quick else 5_000
     for s in schemes:
         if s in EXPENSIVE:
             # ~25 ms per step and ~20 s to compile on the constrained tube (dense
@@ -121,8 +203,8 @@ def dt_limit(run, scheme: str, nodes: int, steps: int = 400, tries: int = 10) ->
     return out
 
 
-#: the quick grid (a smoke test of the pipeline): one scheme of each kind
-QUICK_SCHEMES = ("spacetime-vi", "symplectic-euler", "diffrax-heun", "diffrax-tsit5")
+#: the quick grid (a smoke test of the pipeline): one variational scheme, one baseline
+QUICK_SCHEMES = ("spacetime-vi", "diffrax-tsit5")
 
 
 def grid(quick: bool = False, schemes: tuple[str, ...] | None = None) -> list[Cell]:
@@ -143,18 +225,16 @@ def grid(quick: bool = False, schemes: tuple[str, ...] | None = None) -> list[Ce
         for k in ladders[:2] if quick else ladders:
             if k > EXPENSIVE.get(s, k):
                 continue
-            repeats = 1 if quick or s in EXPENSIVE else 3
+            repeats = 1 if quick or s in EXPENSIVE else 2
             cells.append(Cell("free-rod-2d", s, nodes=nodes, dt=horizon / k, steps=k,
                               reference=True, repeats=repeats, study="convergence"))
     for s in diffrax:
         tols = (1e-4, 1e-8) if quick else (1e-4, 1e-6, 1e-8, 1e-10)
         # a 2nd-order pair needs ~1e6 steps at 1e-10, and the implicit baseline
-        # ~2 minutes per point below 1e-6: minutes for one point either way
-        cut = {"diffrax-heun": 3, "diffrax-kvaerno5": 2}.get(s, len(tols))
+        # ~2 minutes per point below 1e-6, and Heun ~20 s at 1e-8: minutes for a point
+        cut = {"diffrax-heun": 2, "diffrax-kvaerno5": 1}.get(s, len(tols))
         for tol in tols if quick else tols[:cut]:
-            # Heun at 1e-8 takes ~20 s per run: timed once
-            slow = s in EXPENSIVE or (s == "diffrax-heun" and tol < 1e-7)
-            repeats = 1 if quick or slow else 3
+            repeats = 1 if quick or s in EXPENSIVE else 2
             cells.append(Cell("free-rod-2d", s, nodes=nodes, dt=horizon / 500, steps=500,
                               rtol=tol, atol=tol, reference=True, repeats=repeats,
                               study="convergence"))
@@ -166,4 +246,10 @@ def grid(quick: bool = False, schemes: tuple[str, ...] | None = None) -> list[Ce
                 cells.append(Cell("stretch3", s, steps=500 if quick else None,
                                   params=(("branch", branch), ("perturb", 1e-9), ("u0", u0)),
                                   study="stability"))
-    return cells + tube_cells(quick, schemes)
+    peers = installed_peers()
+    for p in peers:
+        cells.append(Cell("free-rod-2d", p, study="long", **rod_long))
+    # the quick grid smokes the speed studies with the first scheme only
+    speed = tuple(schemes[:1]) if quick else tuple(schemes) + peers
+    return (cells + tube_cells(quick, schemes) + scaling_cells(speed, quick)
+            + long_time_cells(speed, quick))

@@ -8,7 +8,7 @@ and the compile time is reported separately from the run time.
 from __future__ import annotations
 
 import time
-from collections import Counter
+from collections import Counter, OrderedDict
 from collections.abc import Callable, Hashable
 from typing import Any
 
@@ -19,7 +19,10 @@ import vibench._jax  # noqa: F401  (float64)
 #: number of times each cache key was traced (the conformance suite checks it)
 TRACES: Counter = Counter()
 
-_CACHE: dict[Hashable, Any] = {}
+#: compiled executables kept, least recently used dropped first: each holds
+#: mapped code pages, and a long sweep compiles hundreds
+CACHE_SIZE = 48
+_CACHE: OrderedDict[Hashable, Any] = OrderedDict()
 
 
 def _signature(args) -> tuple:
@@ -35,6 +38,7 @@ def compiled(key: Hashable, build: Callable[[], Callable], args: tuple) -> tuple
     """
     full_key = (key, _signature(args))
     if full_key in _CACHE:
+        _CACHE.move_to_end(full_key)
         return _CACHE[full_key], 0.0
     fn = build()
 
@@ -45,6 +49,8 @@ def compiled(key: Hashable, build: Callable[[], Callable], args: tuple) -> tuple
     t0 = time.perf_counter()
     exe = jax.jit(counted).lower(*args).compile()
     _CACHE[full_key] = exe
+    while len(_CACHE) > CACHE_SIZE:
+        _CACHE.popitem(last=False)
     return exe, time.perf_counter() - t0
 
 

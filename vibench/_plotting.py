@@ -27,6 +27,8 @@ SCHEME_COLORS: dict[str, str] = {
     "diffrax-dopri5": "#9467bd",
     "diffrax-dopri8": "#8c564b",
     "diffrax-kvaerno5": "#e377c2",
+    "spacetime-vi-midpoint": "#17becf",
+    "pyelastica-verlet": "#7f7f7f",
 }
 SCHEME_MARKERS: dict[str, str] = {
     "spacetime-vi": "o",
@@ -36,9 +38,11 @@ SCHEME_MARKERS: dict[str, str] = {
     "diffrax-dopri5": "D",
     "diffrax-dopri8": "P",
     "diffrax-kvaerno5": "X",
+    "spacetime-vi-midpoint": "<",
+    "pyelastica-verlet": "*",
 }
-_EXTRA_COLORS = ("#17becf", "#bcbd22", "#7f7f7f", "#393b79", "#637939", "#8c6d31", "#843c39")
-_EXTRA_MARKERS = ("<", ">", "p", "h", "*", "d", "8")
+_EXTRA_COLORS = ("#bcbd22", "#393b79", "#637939", "#8c6d31", "#843c39")
+_EXTRA_MARKERS = (">", "p", "h", "d", "8")
 _FLOOR = 1e-17  # below double rounding of a relative error; stands in for exact zeros on log axes
 
 
@@ -128,29 +132,42 @@ def _finish(fig: Figure, axes, title: str | None) -> Figure:
     return fig
 
 
-def ls_slope(dts, errors) -> float:
-    """Least-squares slope of log(error) against log(dt): the observed order."""
-    dts, errors = np.asarray(dts, float), np.asarray(errors, float)
-    keep = np.isfinite(dts) & np.isfinite(errors) & (dts > 0) & (errors > 0)
-    if keep.sum() < 2 or np.unique(dts[keep]).size < 2:
+def ls_slope(x, y) -> float:
+    """Least-squares slope of log(y) against log(x); NaN without two distinct positive x.
+
+    With (dt, error) it is the observed order; with (nodes, time per step) the
+    exponent of the cost in the problem size.
+    """
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    keep = np.isfinite(x) & np.isfinite(y) & (x > 0) & (y > 0)
+    if keep.sum() < 2 or np.unique(x[keep]).size < 2:
         return float("nan")
     try:
         from vibench._metrics import observed_order
     except ImportError:  # the metrics module is optional here; the fit is one line
-        return float(np.polyfit(np.log(dts[keep]), np.log(errors[keep]), 1)[0])
-    return float(observed_order(dts[keep], errors[keep]))
+        return float(np.polyfit(np.log(x[keep]), np.log(y[keep]), 1)[0])
+    return float(observed_order(x[keep], y[keep]))
 
 
 # --- charts -----------------------------------------------------------------------------
 
 
-def work_precision(df: pd.DataFrame, title: str | None = None) -> Figure:
-    """Error against wall time per scheme; one line per scheme, failures noted in the legend."""
-    fig, (ax,) = _new_figure()
-    wall, err, dt = _num(df, "wall_time_s"), _num(df, "error_vs_reference"), _num(df, "dt")
-    good = _is_ok(df) & _positive(wall, err)
-    drew_failed = False
-    adaptive = _num(df, "rtol").notna() if "rtol" in df else pd.Series(False, index=df.index)
+def _precision_series(ax, df: pd.DataFrame, ycol: str, floor: float | None = None,
+                      failed: str = "markers") -> int:
+    """One series per scheme of ``ycol`` against wall time, fixed steps solid, adaptive dashed.
+
+    Rows that are not ok are left out of the lines and counted in the scheme's
+    label; ``failed="markers"`` also draws their wall times as hollow markers on
+    the top edge.  ``floor`` (if given) stands in for values below it, so that an
+    exact zero stays on a log axis.  Returns the number of points drawn.
+    """
+    wall, y_all, dt = _num(df, "wall_time_s"), _num(df, ycol), _num(df, "dt")
+    if floor is not None:
+        y_all = y_all.where(~(y_all >= 0) | (y_all >= floor), floor)
+    good = _is_ok(df) & _positive(wall, y_all)
+    rtol = _num(df, "rtol")
+    adaptive = rtol.notna()
+    drew_failed, drawn = False, 0
     for scheme in _schemes(df):
         mine = df["scheme"].astype(object).eq(scheme)
         bad = mine & ~_is_ok(df)
@@ -158,29 +175,148 @@ def work_precision(df: pd.DataFrame, title: str | None = None) -> Figure:
         style = dict(color=scheme_color(scheme), marker=scheme_marker(scheme))
         # fixed steps (solid, ordered by dt) and adaptive runs (dashed, ordered by
         # tolerance) are separate series: one line through both would zigzag
+        both = (mine & good & adaptive).any() and (mine & good & ~adaptive).any()
         for kind, sel, key, ls in (("fixed", mine & good & ~adaptive, dt, "-"),
-                                   ("adaptive", mine & good & adaptive, _num(df, "rtol"), "--")):
+                                   ("adaptive", mine & good & adaptive, rtol, "--")):
             if not sel.any():
                 continue
             order = np.argsort(-key[sel].to_numpy(), kind="stable")
-            x, y = wall[sel].to_numpy()[order], err[sel].to_numpy()[order]
-            both = (mine & good & adaptive).any() and (mine & good & ~adaptive).any()
+            x, y = wall[sel].to_numpy()[order], y_all[sel].to_numpy()[order]
             ax.plot(x, y, ls=ls, label=label + (f", {kind}" if both else ""), **style)
+            drawn += len(x)
             label = scheme
+        if label != scheme:  # no line carried the count of the runs not ok
+            ax.plot([], [], ls="none", label=label, **style)
         # Failed cells have no error, so mark their wall time as hollow markers on the top edge.
         xb = wall[bad & _positive(wall)].to_numpy()
-        if xb.size:
+        if failed == "markers" and xb.size:
             ax.scatter(xb, np.full(xb.size, 0.97), transform=ax.get_xaxis_transform(),
                        facecolors="none", edgecolors=style["color"], marker=style["marker"])
             drew_failed = True
     if drew_failed:
         ax.scatter([], [], facecolors="none", edgecolors="0.3", label="hollow, top: not ok")
-    if not good.any():
+    return drawn
+
+
+def work_precision(df: pd.DataFrame, title: str | None = None) -> Figure:
+    """Error against wall time per scheme; one line per scheme, failures noted in the legend."""
+    fig, (ax,) = _new_figure()
+    if not _precision_series(ax, df, "error_vs_reference"):
         _note(ax, "no successful runs with an error and a time")
+        # a log axis needs limits when no line sets them (the hollow markers do not)
+        walls = [x for c in ax.collections for x in np.asarray(c.get_offsets())[:, 0]]
+        ax.set_xlim((min(walls) / 2, max(walls) * 2) if walls else (1e-3, 1e1))
+        ax.set_ylim(1e-12, 1e0)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("wall time [s] (compile excluded)")
     ax.set_ylabel("max error vs reference")
+    _legend(ax)
+    return _finish(fig, [ax], title)
+
+
+#: energy measures of the long-time study and their axis labels
+ENERGY_LABELS = {
+    "energy_error": "max |E(t) - E(0)| / |E(0)|",
+    "energy_balance_error": "max |E(t) - E(0) - ∫P dt| / energy scale",
+}
+
+
+def _merged_legend(axes) -> None:
+    """One legend, right of the last panel, with every label of every panel once."""
+    seen: dict[str, object] = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            seen.setdefault(label, handle)
+    if seen:
+        axes[-1].legend(list(seen.values()), list(seen), loc="upper left",
+                        bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+
+
+def long_time_chart(df: pd.DataFrame, title: str | None = None,
+                    energy_col: str = "energy_error", target: float | None = 1e-4) -> Figure:
+    """Energy measure and trajectory error against wall time, side by side (log-log).
+
+    One series per scheme, fixed steps solid and adaptive runs dashed, as in
+    :func:`work_precision`; a dotted line marks ``target`` in the energy panel.
+    Runs that are not ok are left out of the lines and counted in the legend and
+    in a note; an energy error of exactly 0 is drawn at 1e-17.
+    """
+    fig, axes = _new_figure(ncols=2, width=11.0, height=4.2)
+    bad = int((~_is_ok(df)).sum()) if len(df) else 0
+    panels = ((axes[0], energy_col, ENERGY_LABELS.get(energy_col, energy_col), _FLOOR),
+              (axes[1], "error_vs_reference", "max error vs reference at t_final", None))
+    for ax, col, ylabel, floor in panels:
+        if not _precision_series(ax, df, col, floor=floor, failed="note"):
+            _note(ax, "no successful runs with this measure and a time")
+            ax.set_xlim(1e-3, 1e1)  # a log axis needs limits when nothing sets them
+            ax.set_ylim(1e-12, 1e0)
+        if col == energy_col and target is not None:
+            ax.axhline(target, ls=":", lw=1.2, color="0.3", label=f"target {target:g}")
+        if bad:
+            ax.text(0.02, 0.02, f"{bad} run{'s' if bad > 1 else ''} not ok: not drawn",
+                    transform=ax.transAxes, ha="left", va="bottom", fontsize="small",
+                    color="0.4")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall time [s] (compile excluded)")
+        ax.set_ylabel(ylabel)
+    axes[0].set_title("energy" if energy_col == "energy_error" else "energy balance",
+                      fontsize="medium")
+    axes[1].set_title("trajectory", fontsize="medium")
+    _merged_legend(axes)
+    return _finish(fig, axes, title)
+
+
+def per_step_time(df: pd.DataFrame) -> pd.Series:
+    """``wall_time_s`` per step taken: over ``num_steps``, else over ``steps``."""
+    steps = _num(df, "num_steps")
+    steps = steps.where(steps > 0, _num(df, "steps"))
+    return _num(df, "wall_time_s") / steps.where(steps > 0)
+
+
+def scaling_points(df: pd.DataFrame) -> pd.DataFrame:
+    """Ok rows with a positive node count and time per step: scheme, nodes, per_step [s]."""
+    pts = pd.DataFrame({
+        "scheme": df["scheme"].astype(str) if "scheme" in df.columns else "?",
+        "nodes": _num(df, "nodes"), "per_step": per_step_time(df),
+    }, index=df.index)
+    pts = pts[_is_ok(df) & _positive(pts["nodes"], pts["per_step"])]
+    return pts.sort_values(["scheme", "nodes"], kind="stable")
+
+
+def scaling_chart(df: pd.DataFrame, title: str | None = None) -> Figure:
+    """Wall time per step against nodes per scheme (log-log), with a dashed slope-1 guide.
+
+    Repeated (scheme, nodes) rows are drawn at their fastest; rows that are not ok
+    are counted in the scheme's label.
+    """
+    fig, (ax,) = _new_figure()
+    pts = scaling_points(df)
+    best = pts.groupby(["scheme", "nodes"], sort=True)["per_step"].min().reset_index()
+    ok = _is_ok(df)
+    for scheme in _schemes(df):
+        line = best[best["scheme"] == scheme]
+        bad = int((df["scheme"].astype(object).eq(scheme) & ~ok).sum())
+        ax.plot(line["nodes"], line["per_step"] * 1e6, color=scheme_color(scheme),
+                marker=scheme_marker(scheme), label=scheme + (f" ({bad} not ok)" if bad else ""))
+    if best.empty:
+        _note(ax, "no successful timed runs")
+        ax.set_xlim(16, 1024)
+    else:
+        # through half the fastest time at the smallest N: below the data, slope 1
+        n0 = best["nodes"].min()
+        y0 = 0.5 * best.loc[best["nodes"] == n0, "per_step"].min() * 1e6
+        grid = np.array([n0, best["nodes"].max()])
+        ax.plot(grid, y0 * grid / n0, ls="--", lw=1, color="0.4", label="slope 1 (cost ∝ N)")
+        ax.set_yscale("log")
+    ax.set_xscale("log", base=2)
+    nodes = np.unique(best["nodes"])
+    if nodes.size:
+        ax.set_xticks(nodes, labels=[f"{n:g}" for n in nodes])
+        ax.xaxis.set_minor_locator(NullLocator())
+    ax.set_xlabel("nodes N")
+    ax.set_ylabel("wall time per step [µs] (compile excluded)")
     _legend(ax)
     return _finish(fig, [ax], title)
 

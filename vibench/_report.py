@@ -36,7 +36,8 @@ LONG_COLUMNS = [
 CONVERGENCE_COLUMNS = [
     "scheme", "nodes", "dt", "rtol", "status", "error_vs_reference", "wall_time_s", "num_steps",
 ]
-STUDY_ORDER = {"long": 0, "convergence": 1, "stability": 2, "flutter": 3, "dt-limit": 4}
+STUDY_ORDER = {"long": 0, "convergence": 1, "stability": 2, "flutter": 3, "dt-limit": 4,
+               "scaling": 5, "long-time": 6}
 FAILURE_COLUMNS = ["study", "scheme", "nodes", "dt", "steps", "status", "reason", "failed_step"]
 TUBE_CASES = ("cantilever-flutter", "supported-pipe", "collapsible-tube")
 APPARENT_COLUMNS = ["scheme", "dt", "u_app", "u_critical", "rel_shift", "sign_ok", "note"]
@@ -44,6 +45,26 @@ APPARENT_COLUMNS = ["scheme", "dt", "u_app", "u_critical", "rel_shift", "sign_ok
 REFERENCE_PATH = (Path(__file__).resolve().parents[2] / "shared" / "reference"
                   / "cantilever_flutter.csv")
 BETA_MATCH = 1e-9  # a computed beta stands for a reference beta within this distance
+#: the scaling table's cost ratios are to this scheme's time per step at this node count
+SCALING_REF_SCHEME, SCALING_REF_NODES = "diffrax-tsit5", 128
+SCALING_NOTE = (
+    "Compile time is excluded from the per-step times (its mean is the last column), and "
+    "all times come from one run of the bench on one machine (see Provenance), so they "
+    "compare schemes with one another, not with other machines."
+)
+#: the long-time study's accuracy target on the energy measure
+ENERGY_TARGET = 1e-4
+VARIATIONAL_PREFIXES = ("spacetime-vi", "symplectic-euler")
+DIFFRAX_PREFIX = "diffrax-"
+#: peer codes (as in ``vibench._bench.PEERS``, not imported: that module pulls in JAX)
+PEERS = ("pyelastica-verlet",)
+#: cases that exchange energy with the flow: their energy measure is the balance
+OPEN_CASES = ("cantilever-flutter",)
+PEER_ENERGY_NOTE = (
+    "The energy of `{peer}` is that of its own discretization (PyElastica's rod energy, "
+    "not the model's; see the docstring of `schemes/pyelastica_verlet.py`), so its energy "
+    "error measures its semi-discrete model as much as its time stepper."
+)
 
 
 @dataclass(frozen=True)
@@ -340,6 +361,200 @@ def stability_table(df: pd.DataFrame) -> pd.DataFrame:
     return out.sort_values(["branch", "u0", "scheme"], kind="stable").reset_index(drop=True)
 
 
+def scaling_table(rows: pd.DataFrame, ref_scheme: str = SCALING_REF_SCHEME,
+                  ref_nodes: int = SCALING_REF_NODES) -> pd.DataFrame:
+    """Cost per step against nodes, one row per scheme (study ``scaling``).
+
+    Columns ``N=<nodes>``: wall time per step in microseconds (``wall_time_s`` over
+    ``num_steps``, else ``steps``; ok rows, the fastest of repeated rows); ``slope``:
+    least-squares slope of log time against log N over the node counts the scheme
+    ran; the ratio of its time at ``ref_nodes`` to ``ref_scheme``'s; ns per
+    node-step at its largest N; mean Newton iterations and Jacobian updates per step
+    (implicit schemes) and mean compile time.
+    """
+    from vibench._plotting import ls_slope, scaling_points
+
+    pts = scaling_points(rows)
+    best = pts.groupby(["scheme", "nodes"], sort=True)["per_step"].min()
+    nodes = sorted(pts["nodes"].unique())
+    ref = best.get((ref_scheme, float(ref_nodes)), math.nan)
+    ratio_col = f"vs {ref_scheme} at N={ref_nodes}"
+    ok = rows["status"].astype(object).eq("ok") if "status" in rows.columns else \
+        pd.Series(False, index=rows.index)
+    schemes = sorted(str(x) for x in rows["scheme"].dropna().unique()) \
+        if "scheme" in rows.columns else []
+    out = []
+    for scheme in schemes:
+        mine = rows["scheme"].astype(object).eq(scheme)
+        b = best[scheme] if scheme in best.index.get_level_values(0) else pd.Series(dtype=float)
+        row: dict[str, Any] = {"scheme": scheme}
+        row |= {f"N={fmt_value(n)}": b.get(n, math.nan) * 1e6 for n in nodes}
+        row["slope"] = ls_slope(b.index, b.to_numpy()) if len(b) else math.nan
+        row[ratio_col] = b.get(float(ref_nodes), math.nan) / ref if ref > 0 else math.nan
+        n_max = b.index.max() if len(b) else math.nan
+        row["largest N"] = n_max
+        row["ns/node-step at largest N"] = b[n_max] / n_max * 1e9 if len(b) else math.nan
+        row["Newton its/step"] = _floats(rows[mine & ok], "newton_iterations").mean()
+        row["Jacobian updates/step"] = _floats(rows[mine & ok], "jacobian_updates").mean()
+        row["compile (mean) [s]"] = _floats(rows[mine], "compile_time_s").mean()
+        out.append(row)
+    cols = (["scheme"] + [f"N={fmt_value(n)}" for n in nodes]
+            + ["slope", ratio_col, "largest N", "ns/node-step at largest N", "Newton its/step",
+               "Jacobian updates/step", "compile (mean) [s]"])
+    return pd.DataFrame(out, columns=cols)
+
+
+def energy_measure(case: str, rows: pd.DataFrame) -> str:
+    """The column that measures energy conservation for ``case``: the balance for open cases."""
+    if case in OPEN_CASES:
+        return "energy_balance_error"
+    if not _has_values(rows, "energy_error") and _has_values(rows, "energy_balance_error"):
+        return "energy_balance_error"
+    return "energy_error"
+
+
+def _setting(dt: float, rtol: float) -> str:
+    return f"rtol={fmt_value(rtol)}" if math.isfinite(rtol) else f"dt={fmt_value(dt)}"
+
+
+def _family(scheme: str) -> str:
+    if scheme.startswith(VARIATIONAL_PREFIXES):
+        return "variational"
+    if scheme.startswith(DIFFRAX_PREFIX):
+        return "diffrax"
+    return "peer" if scheme in PEERS else "other"
+
+
+def _long_time_points(rows: pd.DataFrame, energy_col: str) -> pd.DataFrame:
+    steps = _floats(rows, "num_steps")
+    pts = pd.DataFrame({
+        "scheme": rows["scheme"].astype(str) if "scheme" in rows.columns else "?",
+        "dt": _floats(rows, "dt"), "rtol": _floats(rows, "rtol"),
+        "num_steps": steps.where(steps.notna(), _floats(rows, "steps")),
+        "wall_time_s": _floats(rows, "wall_time_s"), "energy": _floats(rows, energy_col),
+        "error_vs_reference": _floats(rows, "error_vs_reference"),
+        "ok": rows["status"].astype(object).eq("ok") if "status" in rows.columns else False,
+    }, index=rows.index)
+    return pts[pts["scheme"] != "nan"]
+
+
+def equal_accuracy_table(rows: pd.DataFrame, energy_col: str = "energy_error",
+                         target: float = ENERGY_TARGET) -> pd.DataFrame:
+    """Per scheme, the cheapest ok run whose energy measure is at most ``target``.
+
+    A scheme none of whose ok runs reaches the target shows its run with the
+    smallest energy measure instead, marked "not reached" in the ``target`` column;
+    one without an ok run that has an energy measure says so.
+    """
+    cols = ["scheme", "dt or rtol", "num_steps", "wall_time_s", energy_col,
+            "error_vs_reference", "target"]
+    pts = _long_time_points(rows, energy_col)
+    out = []
+    for scheme, g in pts.groupby("scheme", sort=True):
+        ok = g[g["ok"] & g["energy"].notna()]
+        hit = ok[(ok["energy"] <= target) & ok["wall_time_s"].notna()]
+        if len(hit):
+            r, note = hit.loc[hit["wall_time_s"].idxmin()], f"reached ({energy_col} <= {target:g})"
+        elif len(ok):
+            r, note = ok.loc[ok["energy"].idxmin()], "not reached: best energy error shown"
+        else:
+            out.append({"scheme": scheme, "target": "not reached: no ok run with an energy error"})
+            continue
+        out.append({"scheme": scheme, "dt or rtol": _setting(r["dt"], r["rtol"]),
+                    "num_steps": r["num_steps"], "wall_time_s": r["wall_time_s"],
+                    energy_col: r["energy"], "error_vs_reference": r["error_vs_reference"],
+                    "target": note})
+    return pd.DataFrame(out, columns=cols)
+
+
+def _run_text(r: pd.Series, energy_col: str, name: bool = True) -> str:
+    """One row of the equal-accuracy table in words: scheme (setting, wall time, energy)."""
+    what = (f"{r['dt or rtol']}, {fmt_value(r['wall_time_s'])} s, "
+            f"{energy_col} {fmt_value(r[energy_col])}")
+    return f"`{r['scheme']}` ({what})" if name else what
+
+
+def _best_of(table: pd.DataFrame, family: str, reached: bool,
+             energy_col: str) -> pd.Series | None:
+    """The cheapest reached row (or the best-energy unreached row) of a family, else None."""
+    fam = table[table["scheme"].map(_family).eq(family)]
+    hit = fam["target"].astype(str).str.startswith("reached")
+    fam = fam[hit] if reached else fam[~hit & fam["dt or rtol"].notna()]
+    vals = pd.to_numeric(fam["wall_time_s" if reached else energy_col], errors="coerce")
+    return None if vals.notna().sum() == 0 else fam.loc[vals.idxmin()]
+
+
+def _equal_dt_text(rows: pd.DataFrame, energy_col: str, peer: str) -> str:
+    """The peer's and the variational schemes' energy measures at the fixed dt they share."""
+    pts = _long_time_points(rows, energy_col)
+    pts = pts[pts["ok"] & pts["rtol"].isna() & pts["energy"].notna() & (pts["dt"] > 0)]
+    mine = pts[pts["scheme"] == peer]
+    var = pts[pts["scheme"].map(_family).eq("variational")]
+    parts = []
+    for dt in sorted(mine["dt"].unique(), reverse=True):
+        same = var[(var["dt"] - dt).abs() <= 1e-9 * dt]
+        if same.empty:
+            continue
+        items = [(peer, mine.loc[mine["dt"] == dt, "energy"].min())]
+        items += [(s, g["energy"].min()) for s, g in same.groupby("scheme", sort=True)]
+        parts.append(f"at dt = {fmt_value(dt)}: "
+                     + ", ".join(f"`{s}` {fmt_value(e)}" for s, e in items))
+    if not parts:
+        return "No variational run shares a time step with it."
+    return f"{energy_col} at equal dt, " + "; ".join(parts) + "."
+
+
+def equal_accuracy_summary(rows: pd.DataFrame, energy_col: str = "energy_error",
+                           target: float = ENERGY_TARGET) -> str:
+    """Wall-time ratios at equal accuracy: best variational run over best diffrax run and peer.
+
+    "Best" is the cheapest ok run whose energy measure is at most ``target``
+    (schemes named ``spacetime-vi*`` or ``symplectic-euler*`` are variational,
+    ``diffrax-*`` the baselines).  When the peer never reaches the target, its best
+    energy error is given and, instead of a ratio, its energy measure and the
+    variational schemes' at the fixed steps both ran.
+    """
+    table = equal_accuracy_table(rows, energy_col, target)
+    aim = f"{energy_col} <= {target:g}"
+    var = _best_of(table, "variational", True, energy_col)
+    dfx = _best_of(table, "diffrax", True, energy_col)
+    out = []
+    for name, best, family in (("variational", var, "variational"),
+                               ("diffrax", dfx, "diffrax")):
+        if best is None:
+            near = _best_of(table, family, False, energy_col)
+            if near is not None:
+                out.append(f"No {name} scheme reaches {aim} (best: {_run_text(near, energy_col)}).")
+            elif (table["scheme"].map(_family) == family).any():
+                out.append(f"No {name} scheme has an ok run with an energy error.")
+            elif len(table):
+                out.append(f"No {name} scheme ran here: no ratio.")
+    if var is not None and dfx is not None:
+        ratio = var["wall_time_s"] / dfx["wall_time_s"] if dfx["wall_time_s"] > 0 else math.nan
+        out.append(f"At {aim}, the cheapest variational run {_run_text(var, energy_col)} "
+                   f"takes {fmt_value(ratio)} times the wall time of the cheapest diffrax run "
+                   f"{_run_text(dfx, energy_col)}.")
+    for peer in (p for p in PEERS if (table["scheme"] == p).any()):
+        row = table[table["scheme"] == peer].iloc[0]
+        if str(row["target"]).startswith("reached"):
+            if var is None:
+                out.append(f"The peer `{peer}` reaches {aim} "
+                           f"({_run_text(row, energy_col, name=False)}), no variational "
+                           "scheme does.")
+            else:
+                ratio = (var["wall_time_s"] / row["wall_time_s"] if row["wall_time_s"] > 0
+                         else math.nan)
+                out.append(f"Against the peer `{peer}` {_run_text(row, energy_col)}: "
+                           f"ratio {fmt_value(ratio)} (best variational over peer).")
+        elif pd.isna(row["dt or rtol"]):
+            out.append(f"The peer `{peer}` has no ok run with an energy error.")
+        else:
+            out.append(f"The peer `{peer}` never reaches {aim} (best: "
+                       f"{_run_text(row, energy_col, name=False)}); "
+                       + _equal_dt_text(rows, energy_col, peer))
+    return " ".join(out) if out else "No runs to compare."
+
+
 # --- blocks ------------------------------------------------------------------------------
 
 
@@ -449,6 +664,75 @@ def dt_limit_blocks(case: str, rows: pd.DataFrame) -> list:
     ]
 
 
+def _unique_text(rows: pd.DataFrame, col: str) -> str | None:
+    vals = sorted(_floats(rows, col).dropna().unique())
+    if not vals:
+        return None
+    lo, hi = fmt_value(vals[0]), fmt_value(vals[-1])
+    return lo if lo == hi else f"{lo} to {hi}"
+
+
+def scaling_blocks(case: str, rows: pd.DataFrame) -> list:
+    """Study `scaling`: wall time per step against the number of nodes, per scheme."""
+    from vibench import _plotting as plots
+
+    blocks: list = [Heading("Cost per step against nodes (study `scaling`)", 3)]
+    if plots.scaling_points(rows).empty:
+        return blocks + [Para("No successful runs with a wall time.")]
+    dt, steps = _unique_text(rows, "dt"), _unique_text(rows, "steps")
+    setup = ", ".join(x for x in (dt and f"dt = {dt}", steps and f"{steps} steps") if x)
+    table = scaling_table(rows)
+    ratio_col = f"vs {SCALING_REF_SCHEME} at N={SCALING_REF_NODES}"
+    return blocks + [
+        Image(f"{_slug(case)}-scaling", f"{case}: wall time per step against nodes",
+              plots.scaling_chart(rows, f"{case}: cost per step")),
+        Para("Wall time per step (`wall_time_s / num_steps`) in microseconds"
+             + (f" ({setup})" if setup else "") + "; `slope`: least-squares slope of log time "
+             "against log N between the smallest and largest N the scheme ran (1: linear in "
+             f"N); `{ratio_col}`: ratio of per-step times in the same run; ns/node-step: the "
+             "time per step over N at the scheme's largest N; Newton iterations and Jacobian "
+             "updates (evaluations + factorizations): means per step, implicit schemes only."),
+        Table(table),
+        Para(SCALING_NOTE),
+    ]
+
+
+def long_time_blocks(case: str, rows: pd.DataFrame) -> list:
+    """Study `long-time`: energy and trajectory error against wall time, at equal accuracy."""
+    from vibench import _plotting as plots
+
+    energy_col = energy_measure(case, rows)
+    horizon = _unique_text(rows, "t_final")
+    what = ("energy-balance error (`energy_balance_error`; an open system, whose "
+            "`energy_error` does not apply)" if energy_col == "energy_balance_error"
+            else "energy error (`energy_error`)")
+    # per scheme: fixed steps (largest dt first), then adaptive runs (loosest first)
+    runs = rows.assign(_a=_floats(rows, "rtol").notna(),
+                       _k=-_floats(rows, "rtol").fillna(_floats(rows, "dt")))
+    runs = runs.sort_values([c for c in ("scheme", "_a", "_k") if c in runs.columns],
+                            kind="stable")
+    cols = ["scheme", "nodes", "dt", "rtol", "status", "num_steps", "wall_time_s", energy_col,
+            "error_vs_reference"]
+    blocks: list = [
+        Heading("Long-time work-precision (study `long-time`)", 3),
+        Image(f"{_slug(case)}-long-time", f"{case}: long-time work-precision",
+              plots.long_time_chart(rows, f"{case}: long-time work-precision", energy_col,
+                                    ENERGY_TARGET)),
+        Para("Every scheme" + (f" to t = {horizon}" if horizon else "") + ": the " + what
+             + " and the error of the configuration at t_final against a Dopri8 reference, "
+             "against wall time (compile excluded); fixed steps solid, adaptive tolerances "
+             f"dashed, the target {ENERGY_TARGET:g} dotted; runs not ok are not drawn."),
+        Para(f"Equal accuracy: per scheme, the cheapest ok run with `{energy_col}` <= "
+             f"{ENERGY_TARGET:g} or, when none reaches it, its run with the smallest "
+             f"`{energy_col}`."),
+        Table(equal_accuracy_table(rows, energy_col, ENERGY_TARGET)),
+        Para(equal_accuracy_summary(rows, energy_col, ENERGY_TARGET)),
+    ]
+    schemes = set(rows["scheme"].astype(str)) if "scheme" in rows.columns else set()
+    blocks += [Para(PEER_ENERGY_NOTE.format(peer=p)) for p in PEERS if p in schemes]
+    return blocks + [Table(_present(runs, cols))]
+
+
 def critical_speed_blocks(out_dir: Path, reference_path: Path | None = None) -> list:
     """u_cf(beta) from ``stability.csv`` against the reference values; [] without the file."""
     computed = _read_csv(Path(out_dir) / "stability.csv")
@@ -499,6 +783,10 @@ def case_blocks(store: ResultStore, case: str, rows: pd.DataFrame) -> list:
             blocks += flutter_blocks(case, mine)
         elif study == "dt-limit":
             blocks += dt_limit_blocks(case, mine)
+        elif study == "scaling":
+            blocks += scaling_blocks(case, mine)
+        elif study == "long-time":
+            blocks += long_time_blocks(case, mine)
         else:
             blocks += plain_blocks(str(study), mine)
     # Unstable dt-limit tries are bisection outcomes, not failed runs.

@@ -25,6 +25,8 @@ FRAME_BUDGET = 4_000_000
 MAX_HISTORY = 400
 #: states larger than this (relative to the initial scale) count as diverged
 BLOWUP = 1e6
+#: a closed system whose energy changed by this many times its scale has diverged
+ENERGY_BLOWUP = 1e3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,6 +127,12 @@ def diagnostics(case: AbstractCase, traj: Trajectory) -> tuple[dict, pd.DataFram
     scale = abs(energy[0] - base) if base is not None else abs(energy[0])
     if "energy" in case.diagnostics:
         err = mt.relative_change(energy, scale)
+        grown = np.nonzero(~(np.abs(err) <= ENERGY_BLOWUP))[0] if case.model.closed else []
+        if len(grown):  # bounded positions, exploded energy: a diverged run all the same
+            traj.status = "unstable"
+            traj.reason = f"energy changed by more than {ENERGY_BLOWUP:g} x its scale"
+            traj.failed_step = int(round(traj.t[grown[0]] / (traj.t[1] - traj.t[0])))
+            return {}, pd.DataFrame(hist).iloc[_decimate(len(traj.t))]
         hist["energy_error"] = err
         row.update(energy_error=mt.max_abs(err), energy_drift=mt.drift(traj.t, err),
                    energy_oscillation=mt.oscillation(traj.t, err))
@@ -209,7 +217,7 @@ def run_cell(cell: Cell) -> tuple[dict[str, Any], pd.DataFrame]:
         temporal_order=scheme.temporal_order, symplectic=scheme.symplectic,
     )
     fields, history = diagnostics(case, traj)
-    row.update(fields)
+    row.update(fields, status=traj.status, reason=traj.reason, failed_step=traj.failed_step)
     if cell.reference and traj.status == "ok":
         row["error_vs_reference"] = mt.max_norm_error(traj.q[-1], reference_solution(
             case, dt * steps))

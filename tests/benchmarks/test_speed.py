@@ -1,0 +1,49 @@
+"""Speed benchmarks of the compiled step loops (pytest-benchmark).
+
+Run by ``nox -s bench`` (``-m speed``; the test session leaves them out), which
+saves each run under ``reports/benchmarks/`` and, with ``nox -s bench --
+--compare``, compares with the previous stored run and fails on a regression
+beyond the threshold stated in ``noxfile.py``.  Each benchmark times
+``steps`` steps of one scheme on one case after a warm-up call, so compilation
+is excluded; the ratios between schemes are read from one run's table, never
+asserted against wall-clock numbers.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from vibench import _registry
+from vibench._runner import make_case
+
+pytestmark = pytest.mark.speed
+
+ROD = [("spacetime-vi", 32), ("spacetime-vi", 128), ("spacetime-vi", 512),
+       ("spacetime-vi-midpoint", 128), ("symplectic-euler", 128), ("diffrax-tsit5", 32),
+       ("diffrax-tsit5", 128), ("diffrax-tsit5", 512)]
+TUBE = ["spacetime-vi", "spacetime-vi-midpoint", "diffrax-tsit5"]
+STEPS = 1000
+
+
+def _bench(benchmark, scheme_name, case, dt, steps):
+    scheme = _registry.scheme(scheme_name)
+    traj = scheme.solve(case, dt, steps, frames=2)  # compile (cached for the timed calls)
+    assert traj.status == "ok", traj.reason
+    benchmark.extra_info.update(nodes=case.nodes, steps=steps, dt=dt,
+                                newton_iterations=traj.stats.get("newton_iterations"))
+    benchmark.pedantic(scheme.solve, args=(case, dt, steps), kwargs={"frames": 2},
+                       rounds=5, warmup_rounds=1)
+
+
+@pytest.mark.parametrize("scheme, nodes", ROD, ids=[f"{s}-N{n}" for s, n in ROD])
+def test_free_rod_steps(benchmark, scheme, nodes):
+    """free-rod-2d at dt = 1e-5 (below every explicit scheme's limit up to N = 512)."""
+    _bench(benchmark, scheme, make_case("free-rod-2d", nodes, {}), 1e-5, STEPS)
+
+
+@pytest.mark.parametrize("scheme", TUBE)
+def test_cantilever_steps(benchmark, scheme):
+    """The bench's cantilever setup (12 nodes, constrained labels) at dt = 1e-4."""
+    case = make_case("cantilever-flutter", 12,
+                     {"EA": 3e3, "GA": 3e3, "rhoI": 1e-4, "amplitude": 0.05})
+    _bench(benchmark, scheme, case, 1e-4, STEPS)
