@@ -52,36 +52,36 @@ def installed_peers() -> tuple[str, ...]:
 
 #: per-step cost against nodes: free-rod-2d at a dt stable for every explicit
 #: scheme up to 512 nodes, compile excluded (the implicit baseline's dense Newton
-#: is O(n^3): to 64 nodes)
-SCALING_NODES = (32, 64, 128, 256, 512)
+#: is O(n^3): 32 nodes only)
+SCALING_NODES = (32, 128, 512)
 SCALING_DT, SCALING_STEPS = 1e-5, 1000
-SCALING_CAP = {"diffrax-kvaerno5": 64}
+SCALING_CAP = {"diffrax-kvaerno5": 32}
 #: the implicit baseline's steps in the scaling study (~15 ms per step at 32 nodes)
 SCALING_STEPS_CAP = {"diffrax-kvaerno5": 100}
 
 #: the stiff rod of the long-time study: EA/EI = GA/EI = 1e4, unstretched start,
 #: over 100 periods of the lowest free-free bending mode (omega = 4.7300^2)
 STIFF = (("EA", 1e4), ("GA", 1e4), ("stretch", 0.0))
-STIFF_NODES = 32
+STIFF_NODES = 16
 STIFF_T = 100 * 2 * 3.141592653589793 / 4.730040744862704**2
 #: fixed steps per scheme (largest first) and tolerances of the adaptive baselines
 STIFF_DTS = {
-    "spacetime-vi": (2.5e-4, 1.6e-4, 1e-4),
-    "spacetime-vi-midpoint": (1e-3, 5e-4, 2.5e-4),
-    "symplectic-euler": (1e-4, 5e-5),
+    "spacetime-vi": (5e-4, 3.2e-4, 2e-4),
+    "spacetime-vi-midpoint": (2e-3, 1e-3, 5e-4),
+    "symplectic-euler": (2e-4, 1e-4),
     "diffrax-heun": (1e-4,),
-    "pyelastica-verlet": (1e-4, 5e-5),
+    "pyelastica-verlet": (2e-4, 1e-4),
 }
-STIFF_TOLS = {"diffrax-tsit5": (1e-5, 1e-6, 1e-7), "diffrax-dopri5": (1e-6,),
+STIFF_TOLS = {"diffrax-tsit5": (1e-6, 1e-7), "diffrax-dopri5": (1e-6,),
               "diffrax-dopri8": (1e-8,)}
-#: the cantilever below flutter (0.8 u_cf, TUBE setup): 5 periods of its slow mode
-CANTILEVER_FACTOR, CANTILEVER_T = 0.8, 3.0
+#: the cantilever below flutter (0.8 u_cf, TUBE setup): 3 periods of its slow mode
+CANTILEVER_FACTOR, CANTILEVER_T = 0.8, 2.0
 CANTILEVER_DTS = {
     "spacetime-vi": (2.5e-4, 1e-4),
     "spacetime-vi-midpoint": (4e-3, 1e-3, 2.5e-4),
     "symplectic-euler": (1e-4,),
 }
-CANTILEVER_TOLS = {"diffrax-tsit5": (1e-6, 1e-8), "diffrax-dopri5": (1e-6,)}
+CANTILEVER_TOLS = {"diffrax-tsit5": (1e-6,), "diffrax-dopri5": (1e-6,)}
 
 
 def scaling_cells(schemes, quick: bool = False) -> list[Cell]:
@@ -125,8 +125,8 @@ TUBE = (("EA", 3e3), ("GA", 3e3), ("rhoI", 1e-4))
 TUBE_NODES = 12
 FLUTTER_BETA = 0.2
 FLUTTER_DTS = (1e-4, 2.5e-4)
-FLUTTER_T = 1.5
-DT_LIMIT_NODES = (6, 24)
+FLUTTER_T = 1.0
+DT_LIMIT_NODES = (12,)
 #: the quick grid's tube cells: one scheme
 QUICK_TUBE = ("spacetime-vi",)
 
@@ -145,7 +145,7 @@ def tube_cells(quick: bool = False, schemes: tuple[str, ...] = SCHEMES) -> list[
     if quick:
         schemes = tuple(s for s in schemes if s in QUICK_TUBE)
     nodes = 6 if quick else TUBE_NODES
-    steps = 200 if quick else 5_000
+    steps = 200 if quick else 3_000
     for s in schemes:
         if s in EXPENSIVE:
             # ~25 ms per step and ~20 s to compile on the constrained tube (dense
@@ -220,7 +220,7 @@ def grid(quick: bool = False, schemes: tuple[str, ...] | None = None) -> list[Ce
         cells.append(Cell("stretch3", s, study="long", steps=500 if quick else None))
     # work-precision: a fixed horizon t = 0.5, fixed steps and adaptive tolerances
     nodes, horizon = (8, 0.05) if quick else (32, 0.5)
-    ladders = [500, 1000, 2000, 4000] if quick else [500, 1000, 2000, 4000, 8000, 16000]
+    ladders = [500, 1000, 2000, 4000] if quick else [500, 1000, 2000, 4000, 8000]
     for s in schemes:
         for k in ladders[:2] if quick else ladders:
             if k > EXPENSIVE.get(s, k):
@@ -239,7 +239,7 @@ def grid(quick: bool = False, schemes: tuple[str, ...] | None = None) -> list[Ce
                               rtol=tol, atol=tol, reference=True, repeats=repeats,
                               study="convergence"))
     # stretch3 linear stability: both branches, inflow speeds up to the saddle-node
-    speeds = (0.1,) if quick else (0.05, 0.1, 0.15, 0.2)
+    speeds = (0.1,) if quick else (0.05, 0.2)
     for s in schemes:
         for u0 in speeds:
             for branch in (0, 1):
