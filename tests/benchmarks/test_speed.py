@@ -25,6 +25,12 @@ TUBE = ["spacetime-vi", "spacetime-vi-midpoint", "diffrax-tsit5"]
 STEPS = 1000
 
 
+def _rod_steps(nodes):
+    """At least STEPS and ~0.1 s per round: a round of a few ms swings by tens of percent."""
+    return max(STEPS, 200_000 // nodes)
+
+
+
 def _bench(benchmark, scheme_name, case, dt, steps):
     scheme = _registry.scheme(scheme_name)
     traj = scheme.solve(case, dt, steps, frames=2)  # compile (cached for the timed calls)
@@ -38,7 +44,7 @@ def _bench(benchmark, scheme_name, case, dt, steps):
 @pytest.mark.parametrize("scheme, nodes", ROD, ids=[f"{s}-N{n}" for s, n in ROD])
 def test_free_rod_steps(benchmark, scheme, nodes):
     """free-rod-2d at dt = 1e-5 (below every explicit scheme's limit up to N = 512)."""
-    _bench(benchmark, scheme, make_case("free-rod-2d", nodes, {}), 1e-5, STEPS)
+    _bench(benchmark, scheme, make_case("free-rod-2d", nodes, {}), 1e-5, _rod_steps(nodes))
 
 
 @pytest.mark.parametrize("scheme", TUBE)
