@@ -30,8 +30,8 @@ from __future__ import annotations
 from vibench._runner import Cell
 
 #: the implicit baseline costs ~15 ms per step on the 32-node rod (dense Newton
-#: on 192 unknowns, five stages): its fixed-step runs stop at 1000 steps
-EXPENSIVE = {"diffrax-kvaerno5": 1000}
+#: on 192 unknowns, five stages): its fixed-step runs stop at 500 steps
+EXPENSIVE = {"diffrax-kvaerno5": 500}
 
 SCHEMES = ("spacetime-vi", "spacetime-vi-midpoint", "symplectic-euler", "diffrax-heun",
            "diffrax-tsit5", "diffrax-dopri5", "diffrax-dopri8", "diffrax-kvaerno5")
@@ -81,7 +81,7 @@ CANTILEVER_DTS = {
     "spacetime-vi-midpoint": (4e-3, 1e-3, 2.5e-4),
     "symplectic-euler": (1e-4,),
 }
-CANTILEVER_TOLS = {"diffrax-tsit5": (1e-6,), "diffrax-dopri5": (1e-6,)}
+CANTILEVER_TOLS = {"diffrax-tsit5": (1e-6,)}
 
 
 def scaling_cells(schemes, quick: bool = False) -> list[Cell]:
@@ -149,8 +149,7 @@ def tube_cells(quick: bool = False, schemes: tuple[str, ...] = SCHEMES) -> list[
     for s in schemes:
         if s in EXPENSIVE:
             # ~25 ms per step and ~20 s to compile on the constrained tube (dense
-            # Newton inside five implicit stages): its volume drift only
-            cells.append(Cell("collapsible-tube", s, nodes=nodes, steps=300, study="long"))
+            # Newton inside five implicit stages): left to the conformance suite
             continue
         for case in ("supported-pipe", "cantilever-flutter"):
             if quick and case == "supported-pipe":
