@@ -61,3 +61,13 @@ def test_prony_drops_a_root_that_carries_no_amplitude():
 def test_prony_rejects_nonuniform_samples():
     with pytest.raises(ValueError, match="uniform"):
         mt.prony_rates(np.array([0.0, 1.0, 3.0, 4.0]), np.ones(4))
+
+
+def test_a_blown_up_run_reports_the_step_not_the_frame():
+    from vibench._interfaces import Trajectory
+    from vibench._runner import _blowup
+
+    # frames every 10 steps of dt = 0.01; the state explodes by the third frame
+    q = np.array([[1.0], [2.0], [1e9]])
+    traj = _blowup(Trajectory(t=np.array([0.0, 0.1, 0.2]), q=q, p=q), dt=0.01)
+    assert traj.status == "unstable" and traj.failed_step == 20

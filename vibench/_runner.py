@@ -113,8 +113,13 @@ def _decimate(n: int) -> np.ndarray:
     return np.unique(np.linspace(0, n - 1, min(n, MAX_HISTORY)).round().astype(int))
 
 
-def diagnostics(case: AbstractCase, traj: Trajectory) -> tuple[dict, pd.DataFrame]:
-    """Row fields and the history of the diagnostics that apply to the case."""
+def diagnostics(case: AbstractCase, traj: Trajectory,
+                dt: float | None = None) -> tuple[dict, pd.DataFrame]:
+    """Row fields and the history of the diagnostics that apply to the case.
+
+    ``dt``: the run's step, for the failed step of a run whose energy exploded
+    (default: the frame spacing).
+    """
     row: dict[str, Any] = {}
     hist = {"t": traj.t}
     if traj.status != "ok" or not case.diagnostics:
@@ -125,13 +130,14 @@ def diagnostics(case: AbstractCase, traj: Trajectory) -> tuple[dict, pd.DataFram
     # relative to the energy the run adds to its base state (for a tube: the
     # steady flow's energy is a constant that would make any error look small)
     scale = abs(energy[0] - base) if base is not None else abs(energy[0])
+    if dt is None:
+        dt = float(traj.t[1] - traj.t[0]) if len(traj.t) > 1 else 1.0
     if "energy" in case.diagnostics:
         err = mt.relative_change(energy, scale)
         grown = np.nonzero(~(np.abs(err) <= ENERGY_BLOWUP))[0] if case.model.closed else []
         if len(grown):  # bounded positions, exploded energy: a diverged run all the same
-            traj.status = "unstable"
-            traj.reason = f"energy changed by more than {ENERGY_BLOWUP:g} x its scale"
-            traj.failed_step = int(round(traj.t[grown[0]] / (traj.t[1] - traj.t[0])))
+            _mark_unstable(traj, grown[0],
+                           f"energy changed by more than {ENERGY_BLOWUP:g} x its scale", dt)
             return {}, pd.DataFrame(hist).iloc[_decimate(len(traj.t))]
         hist["energy_error"] = err
         row.update(energy_error=mt.max_abs(err), energy_drift=mt.drift(traj.t, err),
@@ -152,16 +158,20 @@ def diagnostics(case: AbstractCase, traj: Trajectory) -> tuple[dict, pd.DataFram
     return row, pd.DataFrame(hist).iloc[_decimate(len(traj.t))]
 
 
-def _blowup(traj: Trajectory) -> Trajectory:
+def _mark_unstable(traj: Trajectory, frame: int, reason: str, dt: float) -> None:
+    """A finite run that diverged by ``frame``: status, reason and the step (t / dt)."""
+    traj.status, traj.reason = "unstable", reason
+    traj.failed_step = int(round(traj.t[frame] / dt))
+
+
+def _blowup(traj: Trajectory, dt: float) -> Trajectory:
     """Mark a finite but exploding run as unstable (states past BLOWUP x initial)."""
     if traj.status != "ok":
         return traj
     size = np.max(np.abs(traj.q), axis=1)
     over = np.nonzero(size > BLOWUP * max(1.0, size[0]))[0]
     if over.size:
-        traj.status, traj.reason = "unstable", f"state grew past {BLOWUP:g} x its initial size"
-        traj.failed_step = int(round(traj.t[over[0]] / (traj.t[1] - traj.t[0]))) if len(
-            traj.t) > 1 else 0
+        _mark_unstable(traj, over[0], f"state grew past {BLOWUP:g} x its initial size", dt)
     return traj
 
 
@@ -203,7 +213,7 @@ def run_cell(cell: Cell) -> tuple[dict[str, Any], pd.DataFrame]:
         traj = Trajectory(t=np.zeros(1), q=np.zeros((1, case.model.n_dof)),
                           p=np.zeros((1, case.model.n_dof)), status="failed",
                           reason=f"{type(err).__name__}: {err}"[:300])
-    traj = _blowup(traj)
+    traj = _blowup(traj, dt)
     row = {c: None for c in COLUMNS}
     row.update(
         study=cell.study, case=case.name, scheme=scheme.name, nodes=case.nodes, dt=dt,
@@ -216,7 +226,7 @@ def run_cell(cell: Cell) -> tuple[dict[str, Any], pd.DataFrame]:
         num_steps=traj.stats.get("num_steps"), rhs_evals=traj.stats.get("rhs_evals"),
         temporal_order=scheme.temporal_order, symplectic=scheme.symplectic,
     )
-    fields, history = diagnostics(case, traj)
+    fields, history = diagnostics(case, traj, dt)
     row.update(fields, status=traj.status, reason=traj.reason, failed_step=traj.failed_step)
     if cell.reference and traj.status == "ok":
         row["error_vs_reference"] = mt.max_norm_error(traj.q[-1], reference_solution(
