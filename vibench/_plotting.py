@@ -310,15 +310,20 @@ def scaling_chart(df: pd.DataFrame, title: str | None = None) -> Figure:
         grid = np.array([n0, best["nodes"].max()])
         ax.plot(grid, y0 * grid / n0, ls="--", lw=1, color="0.4", label="slope 1 (cost ∝ N)")
         ax.set_yscale("log")
-    ax.set_xscale("log", base=2)
-    nodes = np.unique(best["nodes"])
-    if nodes.size:
-        ax.set_xticks(nodes, labels=[f"{n:g}" for n in nodes])
-        ax.xaxis.set_minor_locator(NullLocator())
-    ax.set_xlabel("nodes N")
+    _node_axis(ax, best["nodes"], "nodes N")
     ax.set_ylabel("wall time per step [µs] (compile excluded)")
     _legend(ax)
     return _finish(fig, [ax], title)
+
+
+def _node_axis(ax, nodes, label: str) -> None:
+    """A log2 x axis with one tick per node count that ran."""
+    ax.set_xscale("log", base=2)
+    nodes = np.unique(nodes)
+    if nodes.size:
+        ax.set_xticks(nodes, labels=[f"{n:g}" for n in nodes])
+        ax.xaxis.set_minor_locator(NullLocator())
+    ax.set_xlabel(label)
 
 
 def _history_panel(ax, hist: pd.DataFrame, column: str, ylabel: str) -> None:
@@ -530,12 +535,8 @@ def dt_limit_chart(df: pd.DataFrame, title: str | None = None) -> Figure:
     else:
         ax.scatter([], [], color="0.3", label="stable")
         ax.scatter([], [], facecolors="none", edgecolors="0.3", label="unstable / failed")
-    ax.set_xscale("log", base=2)
     ax.set_yscale("log")
-    nodes = np.unique(pts["nodes"])
-    ax.set_xticks(nodes, labels=[f"{n:g}" for n in nodes])
-    ax.xaxis.set_minor_locator(NullLocator())
-    ax.set_xlabel("nodes")
+    _node_axis(ax, pts["nodes"], "nodes")
     ax.set_ylabel("time step dt")
     _legend(ax)
     return _finish(fig, [ax], title)
