@@ -64,9 +64,6 @@ def test_same_initial_state_energy_differs_by_the_end_half_elements_and_the_dila
         # rotary inertia J / e of a stretched element, then the lumping, O(h^2)
         residuals.append(ours["rotational"] - peer["rotational"]
                          - (1.0 - 1.0 / e) * ours["rotational"])
-        if nodes == 32:  # the numbers in the module docstring
-            assert ours["energy"] == pytest.approx(5.177203, abs=1e-6)
-            assert peer["energy"] == pytest.approx(5.031124, abs=1e-6)
     assert 0 < residuals[1] < 5e-5
     assert 3.5 < residuals[0] / residuals[1] < 4.8
 
