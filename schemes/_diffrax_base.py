@@ -1,8 +1,10 @@
 """Shared base of the diffrax Runge-Kutta baselines.
 
 The semi-discrete equations as an explicit first-order ODE in ``(q, v)``
-(multipliers, where a model has them, eliminated at acceleration level), so
-nothing the baseline does not conserve by itself is projected back.  Fixed
+(multipliers, where a model has them, eliminated at acceleration level;
+rotations, where a model has them, as unit quaternions with ``q' = q (0,
+omega) / 2``), so nothing the baseline does not conserve by itself is
+projected back: the constraint residual and the quaternions' norm drift.  Fixed
 steps by default; adaptive (PID controller) when ``rtol``/``atol`` are given.
 ``throw=False``: a solver failure is data (``sol.result``), not an exception.
 """
@@ -31,6 +33,10 @@ class DiffraxScheme(AbstractScheme):
     conserves: ClassVar[frozenset[str]] = frozenset({"linear_momentum"})
     stages: ClassVar[int]
 
+    def conserved(self, model):
+        # a linear invariant of the ODE in (q, v) only where the momentum is linear in it
+        return self.conserves if model.momentum_linear else frozenset()
+
     def make_solver(self, adaptive: bool) -> diffrax.AbstractSolver:
         raise NotImplementedError
 
@@ -44,7 +50,7 @@ class DiffraxScheme(AbstractScheme):
         def field(t, y, prm):
             q, v, w = y
             power = jnp.zeros_like(w) if model.closed else model.power(q, v, prm)
-            return v, model.acceleration(q, v, prm), power
+            return model.q_rate(q, v), model.acceleration(q, v, prm), power
 
         term = diffrax.ODETerm(field)
         if adaptive:

@@ -34,6 +34,10 @@ from vibench._loops import NOT_FINITE, SOLVE_FAILED, frame_loop
 from vibench._newton import newton_solve
 from vibench._structured import chord_newton, empty_factors
 
+#: the Newton test is on ``delta / dt`` (``floor = dt``), down to the round-off of
+#: ``q1 = q0 + delta`` itself: this many ``eps |q0|``
+ROUNDOFF = 8.0 * np.finfo(float).eps
+
 
 class VariationalScheme(AbstractScheme):
     symplectic: ClassVar[bool] = True
@@ -50,13 +54,50 @@ class VariationalScheme(AbstractScheme):
     def discrete_forces(self, model: AbstractModel, q0, q1, v, dt, prm):
         """``(f-, f+)``, the discrete Lagrange-d'Alembert forces at ``(q0, q1)``."""
 
+    def _legendre(self, model, prm, dt):
+        """``(D1 L_d, D2 L_d)`` at ``(q0, q1 = retract(q0, delta), v = delta / dt)``.
+
+        On a vector space ``D1 = dL3/dq0 - dL3/dv / dt``: two gradients, so that
+        neither differentiates a term it does not use.  On a Lie group the
+        derivatives are left-trivialized (along ``retract(q, eps)``) and
+        ``v = local(q0, q1) / dt`` contributes through the derivative of
+        ``local``; its value is ``delta / dt``, formed without cancellation.
+        """
+        lag = self.discrete_lagrangian
+        if not model.lie:
+            grads_0 = jax.grad(lag, argnums=(1, 3))
+            grads_1 = jax.grad(lag, argnums=(2, 3))
+
+            def d1(q0, q1, v):
+                g0, gv = grads_0(model, q0, q1, v, dt, prm)
+                return g0 - gv / dt
+
+            def d2(q0, q1, v):
+                g1, gv = grads_1(model, q0, q1, v, dt, prm)
+                return g1 + gv / dt
+
+            return d1, d2
+
+        zero = model.tangent_zeros()
+
+        def d1(q0, q1, v):
+            g0, gv = jax.grad(lambda e, w: lag(model, model.retract(q0, e), q1, w, dt, prm),
+                              argnums=(0, 1))(zero, v)
+            _, back = jax.vjp(lambda e: model.local(model.retract(q0, e), q1), zero)
+            return g0 + back(gv)[0] / dt
+
+        def d2(q0, q1, v):
+            g1, gv = jax.grad(lambda e, w: lag(model, q0, model.retract(q1, e), w, dt, prm),
+                              argnums=(0, 1))(zero, v)
+            _, back = jax.vjp(lambda e: model.local(q0, model.retract(q1, e)), zero)
+            return g1 + back(gv)[0] / dt
+
+        return d1, d2
+
     def _step(self, model, prm, dt):
-        # D1 L_d needs d/dq0 and d/dv, D2 L_d d/dq1 and d/dv: two gradients, so
-        # that neither differentiates a term it does not use
-        grads_0 = jax.grad(self.discrete_lagrangian, argnums=(1, 3))
-        grads_1 = jax.grad(self.discrete_lagrangian, argnums=(2, 3))
+        d1, d2 = self._legendre(model, prm, dt)
         n = model.n_dof
-        g_probe = model.constraints(jnp.zeros(n), prm)
+        g_probe = model.constraints(jnp.zeros(model.n_coords), prm)
         m = 0 if g_probe is None else g_probe.shape[0]
         pattern = model.pattern(n + m)
 
@@ -64,13 +105,17 @@ class VariationalScheme(AbstractScheme):
             # SHAKE (Marsden & West 2001, sec. 3.5): p0 + D1 L_d + f- + G(q0)^T lam = 0
             # and g(q1) = 0; the constraint force is scaled by dt so lam is a pressure
             delta = x[:n]
-            g0, gv = grads_0(model, q0, q0 + delta, delta / dt, dt, prm)
-            fm, _ = self.discrete_forces(model, q0, q0 + delta, delta / dt, dt, prm)
-            r = p0 + g0 - gv / dt + fm
+            q1, v = model.retract(q0, delta), delta / dt
+            fm, _ = self.discrete_forces(model, q0, q1, v, dt, prm)
+            r = p0 + d1(q0, q1, v) + fm
             if not m:
                 return r
-            return jnp.concatenate([r + dt * g_t(x[n:])[0],
-                                    model.constraints(q0 + delta, prm)])
+            return jnp.concatenate([r + dt * g_t(x[n:])[0], model.constraints(q1, prm)])
+
+        def floor(q0):
+            # the test is on delta / dt, down to the round-off of q1 = q0 + delta
+            size = jnp.concatenate([model.coordinate_size(q0), jnp.zeros(m)])
+            return dt + ROUNDOFF / self.newton_tol * size
 
         def step(state):
             q0, p0, work, (x_prev, x_prev2), fac, have, theta = state
@@ -79,8 +124,10 @@ class VariationalScheme(AbstractScheme):
             guess = jnp.where(have, 2.0 * x_prev - x_prev2, x_prev)
             g_t = None
             if m:
-                _, g_of = jax.linearize(lambda x: model.constraints(x, prm), q0)
-                g_t = jax.linear_transpose(g_of, q0)
+                zero = model.tangent_zeros()
+                _, g_of = jax.linearize(
+                    lambda e: model.constraints(model.retract(q0, e), prm), zero)
+                g_t = jax.linear_transpose(g_of, zero)
             fn = functools.partial(residual, q0=q0, p0=p0, g_t=g_t)
             opts = dict(tol=self.newton_tol, maxiter=self.newton_maxiter, measured=n)
             if pattern is None:
@@ -89,14 +136,13 @@ class VariationalScheme(AbstractScheme):
             else:
                 y, its, ok, fac, refreshed, theta = chord_newton(
                     pattern.wrap(fn), pattern, pattern.to_blocks(guess), fac, have, theta,
-                    **opts)
+                    floor=pattern.to_blocks(floor(q0)), **opts)
                 x = pattern.from_blocks(y)
             delta = x[:n]
-            q1, v = q0 + delta, delta / dt
-            g1, gv = grads_1(model, q0, q1, v, dt, prm)
+            q1, v = model.retract(q0, delta), delta / dt
             fm, fp = self.discrete_forces(model, q0, q1, v, dt, prm)
             # discrete work of the Lagrange-d'Alembert forces: (f- + f+) . v
-            new = (q1, g1 + gv / dt + fp, work + jnp.dot(fm + fp, v), (x, x_prev), fac,
+            new = (q1, d2(q0, q1, v) + fp, work + jnp.dot(fm + fp, v), (x, x_prev), fac,
                    jnp.asarray(True), theta)
             return new, jnp.stack([its, refreshed]), ok
 

@@ -38,7 +38,7 @@ class SpacetimeVI(VariationalScheme):
     )
     temporal_order: ClassVar[int] = 2
     conserves: ClassVar[frozenset[str]] = frozenset(
-        {"linear_momentum", "angular_momentum", "energy_bounded"}
+        {"linear_momentum", "angular_momentum", "fluid_momentum", "energy_bounded"}
     )
 
     def discrete_lagrangian(self, model, q0, q1, v, dt, prm):

@@ -7,10 +7,11 @@ cells this is the midpoint discrete Lagrangian of the semi-discrete model,
 
     L_d(q0, q1) = dt L((q0 + q1)/2, (q1 - q0)/dt),
 
-with the midpoint discrete forces ``f- = f+ = dt/2 f((q0 + q1)/2, v)``.  It is
-symmetric, hence second order (Marsden & West 2001, sec. 2.6), symplectic,
-and (the group acting linearly on the planar coordinates ``(theta, r)``)
-invariant under global rotations and translations, so linear and angular
+with the midpoint discrete forces ``f- = f+ = dt/2 f((q0 + q1)/2, v)``; on
+rotations ``(q0 + q1)/2`` is the geodesic midpoint (``model.midpoint``) and
+``q1 - q0`` the Cayley coordinates of ``q0^-1 q1``.  It is symmetric, hence
+second order (Marsden & West 2001, sec. 2.6), symplectic, and invariant under
+global rotations and translations (the midpoint is equivariant), so linear and angular
 momentum are exact discrete invariants.  Unlike the trapezoidal variant it
 is implicit in the strains: on a linear system it is the implicit midpoint
 rule, unconditionally stable, so the step is bounded by accuracy rather than by
@@ -34,12 +35,12 @@ class SpacetimeVIMidpoint(VariationalScheme):
     )
     temporal_order: ClassVar[int] = 2
     conserves: ClassVar[frozenset[str]] = frozenset(
-        {"linear_momentum", "angular_momentum", "energy_bounded"}
+        {"linear_momentum", "angular_momentum", "fluid_momentum", "energy_bounded"}
     )
 
     def discrete_lagrangian(self, model, q0, q1, v, dt, prm):
-        return dt * model.lagrangian(0.5 * (q0 + q1), v, prm)
+        return dt * model.lagrangian(model.midpoint(q0, q1), v, prm)
 
     def discrete_forces(self, model, q0, q1, v, dt, prm):
-        f = 0.5 * dt * model.force(0.5 * (q0 + q1), v, prm)
+        f = 0.5 * dt * model.force(model.midpoint(q0, q1), v, prm)
         return f, f

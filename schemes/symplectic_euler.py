@@ -25,11 +25,11 @@ class SymplecticEuler(VariationalScheme):
     )
     temporal_order: ClassVar[int] = 1
     conserves: ClassVar[frozenset[str]] = frozenset(
-        {"linear_momentum", "angular_momentum", "energy_bounded"}
+        {"linear_momentum", "angular_momentum", "fluid_momentum", "energy_bounded"}
     )
 
     def discrete_lagrangian(self, model, q0, q1, v, dt, prm):
         return dt * model.lagrangian(q0, v, prm)
 
     def discrete_forces(self, model, q0, q1, v, dt, prm):
-        return dt * model.force(q0, v, prm), 0.0 * q1
+        return dt * model.force(q0, v, prm), 0.0 * v

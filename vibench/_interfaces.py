@@ -81,7 +81,7 @@ class Trajectory:
     """
 
     t: np.ndarray  # (frames,)
-    q: np.ndarray  # (frames, n_dof)
+    q: np.ndarray  # (frames, n_coords)
     p: np.ndarray  # (frames, n_dof)
     status: str = "ok"  # ok | unstable | failed
     reason: str | None = None
@@ -110,6 +110,15 @@ class AbstractModel(abc.ABC):
     not recompile.  Everything else (energy, momenta, accelerations) defaults to
     automatic differentiation of these two; subclasses may override with
     structured versions, which the tests compare with the defaults.
+
+    Configuration manifolds.  ``q`` has ``n_coords`` entries (e.g. unit
+    quaternions for rotations), velocities, momenta and forces ``n_dof``
+    (the left-trivialized Lie algebra, e.g. body angular velocities).  A
+    model on a Lie group overrides ``retract`` (``q exp(x)`` to second
+    order: Cayley), ``local`` (its inverse), ``q_rate`` (``dq/dt`` from
+    ``v``) and ``coadjoint`` (``ad*_v p``); derivatives "in q" are then taken
+    along ``retract(q, eps)`` at ``eps = 0`` (physics.md sec. 3).  The
+    defaults are those of a vector space, where all of this is ``q + x``.
     """
 
     #: short name used in capability declarations
@@ -118,10 +127,75 @@ class AbstractModel(abc.ABC):
     closed: ClassVar[bool] = True
     #: True when the model has linear and angular momentum maps (no supports)
     free: ClassVar[bool] = False
+    #: True when the linear momentum is a linear function of ``(q, v)`` (then
+    #: every Runge-Kutta method conserves it); a fluid's momentum depends on
+    #: the section it fills, so it is not
+    momentum_linear: ClassVar[bool] = True
 
     @property
     @abc.abstractmethod
     def n_dof(self) -> int: ...
+
+    @property
+    def n_coords(self) -> int:
+        """Entries of ``q`` (``n_dof`` on a vector space)."""
+        return self.n_dof
+
+    #: True on a curved configuration space (``retract`` is not ``q + x``)
+    lie: ClassVar[bool] = False
+
+    def retract(self, q, x):
+        """``q`` moved by the tangent vector ``x`` (``q exp(x)`` to second order)."""
+        return q + x
+
+    def local(self, q0, q1):
+        """The inverse of ``retract``: ``x`` with ``retract(q0, x) = q1``."""
+        return q1 - q0
+
+    def midpoint(self, q0, q1):
+        """The configuration half-way from ``q0`` to ``q1`` (geodesic on a Lie group)."""
+        return 0.5 * (q0 + q1)
+
+    def q_rate(self, q, v):
+        """``dq/dt`` for the velocity ``v`` (ODE baselines)."""
+        return v
+
+    def coadjoint(self, v, p):
+        """``ad*_v p`` of the left-trivialized Euler-Poincare equations (0: abelian)."""
+        import jax.numpy as jnp
+
+        return jnp.zeros_like(p)
+
+    def rotation_drift(self, q):
+        """``max | |quaternion| - 1 |`` (models with rotations) or None."""
+        return None
+
+    def coordinate_size(self, q):
+        """Magnitude of the coordinate behind each tangent direction (its round-off scale)."""
+        import jax.numpy as jnp
+
+        return jnp.abs(q)
+
+    def tangent_zeros(self):
+        import jax.numpy as jnp
+
+        return jnp.zeros(self.n_dof)
+
+    def q_gradient(self, fn, q):
+        """Left-trivialized gradient of the scalar ``fn(q)``: d/d eps fn(retract(q, eps))."""
+        import jax
+
+        if not self.lie:
+            return jax.grad(fn)(q)
+        return jax.grad(lambda e: fn(self.retract(q, e)))(self.tangent_zeros())
+
+    def q_jvp(self, fn, q, x):
+        """``(fn(q), d/d eps fn(retract(q, eps x)))``: a derivative along ``x``."""
+        import jax
+
+        if not self.lie:
+            return jax.jvp(fn, (q,), (x,))
+        return jax.jvp(lambda e: fn(self.retract(q, e)), (self.tangent_zeros(),), (x,))
 
     def static_key(self) -> tuple:
         """What fixes the compiled shapes and code (parameters are traced, not here)."""
@@ -133,7 +207,7 @@ class AbstractModel(abc.ABC):
     def force(self, q, v, prm):
         import jax.numpy as jnp
 
-        return jnp.zeros_like(q)
+        return jnp.zeros_like(v)
 
     # --- derived quantities (automatic differentiation by default) -------
     def momentum(self, q, v, prm):
@@ -143,9 +217,13 @@ class AbstractModel(abc.ABC):
 
     def mass_matrix(self, q, prm):
         import jax
-        import jax.numpy as jnp
 
-        return jax.hessian(self.lagrangian, argnums=1)(q, jnp.zeros_like(q), prm)
+        return jax.hessian(self.lagrangian, argnums=1)(q, self.tangent_zeros(), prm)
+
+    @property
+    def constrained(self) -> bool:
+        """True when ``constraints`` returns constraints (a static fact of the model)."""
+        return False
 
     def constraints(self, q, prm):
         """Holonomic constraints ``g(q) = 0`` (shape (m,)), or None for an unconstrained model.
@@ -193,18 +271,19 @@ class AbstractModel(abc.ABC):
         import jax
         import jax.numpy as jnp
 
-        m, n = rhs_g.shape[0], q.size
+        m, n = rhs_g.shape[0], self.n_dof
         pattern = self.pattern(n + m)
         if pattern is None or n + m <= DENSE_KKT:
-            big_g = jax.jacfwd(self.constraints)(q, prm)
+            big_g = jax.jacfwd(lambda e: self.constraints(self.retract(q, e), prm))(
+                self.tangent_zeros())
             kkt = jnp.block([[self.mass_matrix(q, prm), big_g.T], [big_g, jnp.zeros((m, m))]])
             return jnp.linalg.solve(kkt, jnp.concatenate([rhs, rhs_g]))[:n]
         from vibench._structured import solve_linear
 
-        zero = jnp.zeros_like(q)
+        zero = self.tangent_zeros()
         _, mass = jax.linearize(lambda v: self.momentum(q, v, prm), zero)
-        _, g_of = jax.linearize(lambda x: self.constraints(x, prm), q)
-        g_t = jax.linear_transpose(g_of, q)
+        _, g_of = jax.linearize(lambda e: self.constraints(self.retract(q, e), prm), zero)
+        g_t = jax.linear_transpose(g_of, zero)
 
         def op(x):
             v, lam = x[:n], x[n:]
@@ -220,31 +299,33 @@ class AbstractModel(abc.ABC):
         """
         import jax.numpy as jnp
 
-        b = self.momentum(q, jnp.zeros_like(q), prm)
+        b = self.momentum(q, self.tangent_zeros(), prm)
         g = self.constraints(q, prm)
         if g is None:
             return jnp.linalg.solve(self.mass_matrix(q, prm), p - b)
         return self._kkt_solve(q, prm, p - b, jnp.zeros_like(g))
 
     def acceleration(self, q, v, prm):
-        """Solve the Euler-Lagrange equations M(q) a = dL/dq - (d2L/dv dq) v + f.
+        """Solve the Euler-Lagrange equations M(q) a = dL/dq - (d2L/dv dq) v + ad*_v p + f.
+
+        (The Euler-Poincare form on a Lie group, physics.md sec. 3: ``dL/dq``
+        and ``d/dq`` left-trivialized, ``ad*`` zero on a vector space.)
 
         With constraints: the index-1 form, ``G a = -(d/dq (G v)) v`` with the
         multipliers eliminated (nothing holds ``g`` or ``G v`` at zero).
         """
-        import jax
         import jax.numpy as jnp
 
-        dldq = jax.grad(self.lagrangian, argnums=0)(q, v, prm)
-        mixed = jax.jvp(lambda qq: self.momentum(qq, v, prm), (q,), (v,))[1]
-        rhs = dldq - mixed + self.force(q, v, prm)
+        dldq = self.q_gradient(lambda qq: self.lagrangian(qq, v, prm), q)
+        p, mixed = self.q_jvp(lambda qq: self.momentum(qq, v, prm), q, v)
+        rhs = dldq - mixed + self.coadjoint(v, p) + self.force(q, v, prm)
         if self.constraints(q, prm) is None:
             return jnp.linalg.solve(self.mass_matrix(q, prm), rhs)
 
         def gdot(qq):
-            return jax.jvp(lambda x: self.constraints(x, prm), (qq,), (v,))[1]
+            return self.q_jvp(lambda x: self.constraints(x, prm), qq, v)[1]
 
-        curvature = jax.jvp(gdot, (q,), (v,))[1]
+        curvature = self.q_jvp(gdot, q, v)[1]
         return self._kkt_solve(q, prm, rhs, -curvature)
 
     def energy(self, q, v, prm):
@@ -326,13 +407,17 @@ class AbstractCase(abc.ABC):
         """Case-specific columns (keys start with 'case_'); default none."""
         return {}
 
+    def history(self, traj: Trajectory) -> dict[str, np.ndarray]:
+        """Case-specific history columns, one value per frame (keys start with 'case_')."""
+        return {}
+
 
 class AbstractScheme(abc.ABC):
     """A time integrator for the models it declares.
 
     Capabilities are class variables: ``temporal_order``, ``symplectic``,
     ``implicit``, ``conserves`` (subset of {'linear_momentum',
-    'angular_momentum', 'energy_bounded'}), ``model_kinds``.
+    'angular_momentum', 'fluid_momentum', 'energy_bounded'}), ``model_kinds``.
     """
 
     name: ClassVar[str]
@@ -350,6 +435,10 @@ class AbstractScheme(abc.ABC):
 
     def supports(self, case: AbstractCase) -> bool:
         return case.model.kind in self.model_kinds
+
+    def conserved(self, model: AbstractModel) -> frozenset[str]:
+        """What the scheme conserves on this model (default: ``conserves``)."""
+        return self.conserves
 
     @abc.abstractmethod
     def solve(

@@ -91,6 +91,8 @@ def _invariants_fn(model):
         out = {"energy": model.energy(q, model.velocity(q, p, prm), prm)}
         if model.constraints(q, prm) is not None:
             out["volume"] = jnp.max(jnp.abs(model.constraints(q, prm)))
+        if model.rotation_drift(q) is not None:
+            out["rotation"] = model.rotation_drift(q)
         if model.free:
             out["maps"] = model.momentum_maps(q, p, prm)
             out["scale"] = model.momentum_scale(q, p, prm)
@@ -124,6 +126,7 @@ def diagnostics(case: AbstractCase, traj: Trajectory,
     hist = {"t": traj.t}
     if traj.status != "ok" or not case.diagnostics:
         return row, pd.DataFrame(hist).iloc[_decimate(len(traj.t))]
+    hist.update(case.history(traj))
     inv = traj.invariants if traj.invariants is not None else _invariants(case, traj)
     energy = inv["energy"]
     base = case.energy_reference()
@@ -149,8 +152,14 @@ def diagnostics(case: AbstractCase, traj: Trajectory,
     if "volume" in case.diagnostics and "volume" in inv:
         hist["volume_error"] = inv["volume"]
         row["volume_error"] = mt.max_abs(inv["volume"])
+    if "rotation" in inv:
+        hist["rotation_drift"] = inv["rotation"]
+        row["rotation_drift"] = mt.max_abs(inv["rotation"])
     if "momentum" in case.diagnostics:
-        for key, col in (("linear", "momentum_error"), ("angular", "angular_momentum_error")):
+        for key, col in (("linear", "momentum_error"), ("angular", "angular_momentum_error"),
+                         ("fluid", "fluid_momentum_error")):
+            if key not in inv["maps"]:
+                continue
             values = inv["maps"][key]
             scale = mt.momentum_scale(values[0], float(inv["scale"][key][0]))
             hist[col] = mt.vector_error(values, scale)
@@ -210,7 +219,7 @@ def run_cell(cell: Cell) -> tuple[dict[str, Any], pd.DataFrame]:
     except BadInput:
         raise
     except Exception as err:  # a failing run is a result, not a crash of the sweep
-        traj = Trajectory(t=np.zeros(1), q=np.zeros((1, case.model.n_dof)),
+        traj = Trajectory(t=np.zeros(1), q=np.zeros((1, case.model.n_coords)),
                           p=np.zeros((1, case.model.n_dof)), status="failed",
                           reason=f"{type(err).__name__}: {err}"[:300])
     traj = _blowup(traj, dt)

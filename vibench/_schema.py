@@ -32,7 +32,10 @@ COLUMNS: dict[str, str] = {
     "energy_balance_error": "max_t |E(t) - E(0) - int P dt| / energy scale (open systems)",
     "momentum_error": "max_t |P(t) - P(0)| / scale, linear momentum (free systems)",
     "angular_momentum_error": "max_t |J(t) - J(0)| / scale, angular momentum (free systems)",
+    "fluid_momentum_error": "max_t |P_f(t) - P_f(0)| / scale, the fluid's momentum sum p_psi "
+                            "(closed loops of fluid)",
     "volume_error": "volume / constraint residual (fluid models with a volume constraint)",
+    "rotation_drift": "max_t max_i | |quaternion_i| - 1 | (models with rotations)",
     "error_vs_reference": "max-norm error of the final configuration against a reference run",
     "newton_iterations": "mean Newton iterations per step (implicit schemes)",
     "jacobian_updates": "mean Jacobian evaluations + factorizations per step (implicit schemes)",
@@ -48,5 +51,7 @@ HISTORY_COLUMNS: dict[str, str] = {
     "energy_balance_error": "(E(t) - E(0) - int P dt) / energy scale, signed",
     "momentum_error": "|P(t) - P(0)| / scale",
     "angular_momentum_error": "|J(t) - J(0)| / scale",
+    "fluid_momentum_error": "|P_f(t) - P_f(0)| / scale",
     "volume_error": "volume / constraint residual",
+    "rotation_drift": "max_i | |quaternion_i| - 1 |",
 }

@@ -189,6 +189,7 @@ def chord_newton(
     tol: float,
     maxiter: int,
     measured: int,
+    floor=1.0,
 ):
     """Newton on a block-layout residual, reusing the factored Jacobian while it contracts.
 
@@ -204,7 +205,11 @@ def chord_newton(
     when the update is below ``tol * (1 + |y|)`` on the first ``measured``
     unknowns, or when the estimated error left is below their round-off
     ``eps |y|``: a linear residual with exact factors (rate at round-off) thus
-    converges in one iteration.  Returns ``(y,
+    converges in one iteration.  ``floor`` (a scalar or per unknown, in the
+    block layout): the absolute part of the test ``|dx| <= tol (floor +
+    |y|)``; a step passes ``dt`` plus the round-off of its coordinates, so the
+    test is on the velocity ``delta / dt`` (an absolute test on ``delta``
+    would leave ``theta tol / dt`` in every momentum update).  Returns ``(y,
     iterations, converged, factors, refreshes, chord rate)``.
     """
     keep = pattern.mask(measured)
@@ -221,7 +226,7 @@ def chord_newton(
         y_new = y - dx
         size = jnp.max(jnp.where(keep, jnp.abs(dx), 0.0))
         top = jnp.max(jnp.where(keep, jnp.abs(y_new), 0.0))
-        scale = 1.0 + top
+        relative = jnp.max(jnp.where(keep, jnp.abs(dx) / (floor + top), 0.0))
         # contraction of this iteration; on a step's first, the chord rate of the
         # carried factors measured on an earlier step
         theta = jnp.where(it > 0, size / prev, theta_chord)
@@ -231,7 +236,7 @@ def chord_newton(
         eta = theta / jnp.maximum(1.0 - theta, 1e-300)
         # the estimate may stop early only when the error left is below the
         # round-off of the unknowns themselves (a momentum update divides it by dt)
-        small = (size <= tol * scale) | ((theta < 1.0) & (eta * size <= EPS * top))
+        small = (relative <= tol) | ((theta < 1.0) & (eta * size <= EPS * top))
         done = (small & ~grew) | ~jnp.isfinite(size)
         # only a rate seen with no refresh on this step describes carried factors
         chord = jnp.where(n_ref > 0, 1.0, jnp.where(it > 0, theta, theta_chord))
