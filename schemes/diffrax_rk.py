@@ -63,10 +63,18 @@ class DiffraxDopri8(DiffraxScheme):
 class DiffraxKvaerno5(DiffraxScheme):
     name: ClassVar[str] = "diffrax-kvaerno5"
     description: ClassVar[str] = (
-        "diffrax Kvaerno 5(4) implicit ESDIRK (L-stable), fixed or adaptive")
+        "diffrax Kvaerno 5(4) implicit ESDIRK (L-stable), fixed or adaptive; planar and "
+        "line models only (not the SE(3) cases)")
     temporal_order: ClassVar[int] = 5
     implicit: ClassVar[bool] = True
     stages: ClassVar[int] = 7
+
+    def supports(self, case):
+        # its Newton Jacobian differentiates the Euler-Poincare right-hand side once
+        # more: on the SE(3) models 21 s to compile at 4 nodes and 0.13 s per step at
+        # 16 (free-rod-3d), 97 s to compile at 4 nodes with the fluid's constraints
+        # (garden-hose-3d): the SE(3) models are left to the explicit baselines
+        return super().supports(case) and not case.model.lie
 
     def make_solver(self, adaptive):
         if adaptive:  # the PID controller's tolerances drive the Newton solves too

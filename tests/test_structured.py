@@ -32,30 +32,43 @@ MODELS = [
     ("supported-pipe", 6, {"ends": "pinned-pinned"}),
     ("supported-pipe", 6, {"ends": "clamped-clamped"}),
     ("supported-pipe", 6, {"ends": "clamped-pinned"}),
+    ("free-rod-3d", 5, {}),
+    ("garden-hose-3d", 5, {"nu": 0.3, "chi": 0.5}),
+    ("fluid-ring", 7, {"chi": 0.5}),  # odd: the folded ring's middle block
 ]
 
 
-def _coupled(model, prm, m):
-    """z = [q; lam] -> every derivative a step or a KKT solve differentiates."""
+def _coupled(model, prm, m, base):
+    """z = [x; lam] -> every derivative a step or a KKT solve differentiates.
+
+    ``q = retract(base, x)``: on a vector space ``base + x``; on a Lie group
+    the derivatives are the left-trivialized ones the schemes take.
+    """
     n = model.n_dof
 
     def f(z):
-        q, lam = z[:n], z[n:]
-        v = 0.7 * q + 0.1
-        out = (jax.grad(model.lagrangian, argnums=0)(q, v, prm)
+        x, lam = z[:n], z[n:]
+        q = model.retract(base, x)
+        v = 0.7 * x + 0.1
+        out = (model.q_gradient(lambda qq: model.lagrangian(qq, v, prm), q)
                + jax.grad(model.lagrangian, argnums=1)(q, v, prm) + model.force(q, v, prm))
         if not m:
             return out
-        _, vjp = jax.vjp(lambda x: model.constraints(x, prm), q)
+        _, vjp = jax.vjp(lambda e: model.constraints(model.retract(q, e), prm),
+                         model.tangent_zeros())
         return jnp.concatenate([out + vjp(lam)[0], model.constraints(q, prm)])
 
     return f
 
 
 def _state(case):
+    """``(base, x)``: the case's initial state and a generic tangent offset from it."""
     q, v = case.initial_state()
     rng = np.random.default_rng(3)
-    return jnp.asarray(q + 1e-2 * rng.standard_normal(q.size))
+    x = 1e-2 * rng.standard_normal(case.model.n_dof)
+    if case.model.lie:
+        return jnp.asarray(q), jnp.asarray(x)
+    return jnp.zeros(q.size), jnp.asarray(q + x)
 
 
 @pytest.mark.parametrize("name, nodes, params", MODELS)
@@ -63,13 +76,13 @@ def test_declared_blocks_hold_and_colored_products_recover_the_jacobian(name, no
     case = make_case(name, nodes, params)
     model = case.model
     prm = {k: jnp.asarray(v, jnp.float64) for k, v in case.model_params().items()}
-    q = _state(case)
-    g = model.constraints(q, prm)
+    base, x = _state(case)
+    g = model.constraints(model.retract(base, x), prm)
     m = 0 if g is None else g.shape[0]
     pattern = model.pattern(model.n_dof + m)
     assert pattern is not None
-    z = jnp.concatenate([q, 0.3 + 0.01 * jnp.arange(m, dtype=jnp.float64)])
-    f = _coupled(model, prm, m)
+    z = jnp.concatenate([x, 0.3 + 0.01 * jnp.arange(m, dtype=jnp.float64)])
+    f = _coupled(model, prm, m, base)
     blocked = pattern.wrap(f)
     y = pattern.to_blocks(z)
     dense = np.asarray(jax.jit(jax.jacfwd(blocked))(y)).reshape(y.size, y.size)
@@ -150,8 +163,9 @@ def test_structured_kkt_solve_matches_the_dense_one(name, nodes, params, monkeyp
     case = make_case(name, nodes, params)
     model = case.model
     prm = {k: jnp.asarray(v, jnp.float64) for k, v in case.model_params().items()}
-    q = _state(case)
-    v = jnp.asarray(np.random.default_rng(2).standard_normal(q.size))
+    base, x = _state(case)
+    q = model.retract(base, x)
+    v = jnp.asarray(np.random.default_rng(2).standard_normal(model.n_dof))
     monkeypatch.setattr(_interfaces, "DENSE_KKT", 0)  # the structured path at any size
     a = jax.jit(model.acceleration)(q, v, prm)
     m = model.constraints(q, prm).shape[0]

@@ -40,6 +40,44 @@ def linearization(model: AbstractModel, q_eq, prm) -> np.ndarray:
     return np.asarray(jax.jacfwd(rhs)(y0))
 
 
+class LocalChart(AbstractModel):
+    """A model on a Lie group seen in the chart ``q = retract(q_star, x)`` about ``q_star``.
+
+    A vector-space model in ``x`` (the linearization tools need one): the
+    velocity is the left-trivialized ``v = dlocal(q(x), q(x + t x_dot))/dt``
+    and forces pull back by the transpose of that map, so the chart's
+    Euler-Lagrange equations are the group model's, exactly.
+    """
+
+    kind = "lagrangian"
+
+    def __init__(self, model: AbstractModel, q_star):
+        self.model, self.q_star = model, jnp.asarray(q_star, jnp.float64)
+        self.closed, self.free = model.closed, model.free
+
+    @property
+    def n_dof(self) -> int:
+        return self.model.n_dof
+
+    def static_key(self) -> tuple:
+        return ("LocalChart", self.model.static_key())
+
+    def _point(self, x, xdot):
+        m = self.model
+        q = m.retract(self.q_star, x)
+        v = jax.jvp(lambda y: m.local(q, m.retract(self.q_star, y)), (x,), (xdot,))[1]
+        return q, v
+
+    def lagrangian(self, x, xdot, prm):
+        return self.model.lagrangian(*self._point(x, xdot), prm)
+
+    def force(self, x, xdot, prm):
+        q, v = self._point(x, xdot)
+        f = self.model.force(q, v, prm)
+        _, back = jax.vjp(lambda w: self._point(x, w)[1], xdot)
+        return back(f)[0]
+
+
 def leading_eigenvalue(a: np.ndarray) -> complex:
     """The eigenvalue with the largest real part (ties: larger imaginary part)."""
     ev = np.linalg.eigvals(a)
@@ -69,6 +107,11 @@ def _linear_matrices(model: AbstractModel):
     return _LINEAR[key]
 
 
+#: XLA optimization level of the linearization: it runs a handful of times per
+#: model shape, and its third-order derivatives compile in half the time at 0
+LINEAR_OPTIONS = {"xla_backend_optimization_level": 0}
+
+
 def _build_linear_matrices(model: AbstractModel):
     n = model.n_dof
 
@@ -77,20 +120,40 @@ def _build_linear_matrices(model: AbstractModel):
         mixed = jax.jvp(lambda qq: model.momentum(qq, v, prm), (q,), (v,))[1]
         return dldq - mixed + model.force(q, v, prm)
 
-    @jax.jit
-    def run(prm, q_guess):
-        zero = jnp.zeros(n)
+    def matrices(q, prm):
+        """Static forces at ``(q, 0)`` and ``M, C, K`` there: one compiled function."""
+        y = jnp.concatenate([q, jnp.zeros(n)])
+        f, lin = jax.linearize(lambda y: forces(y[:n], y[n:], prm), y)
+        jac = jax.vmap(lin)(jnp.eye(2 * n)).T
+        return f, model.mass_matrix(q, prm), -jac[:, n:], -jac[:, :n]
 
-        def accel(q):
-            return model.acceleration(q, zero, prm)
+    compiled = {}
 
-        q, _, ok = newton_solve(accel, q_guess, tol=1e-15, maxiter=50)
-        m = model.mass_matrix(q, prm)
-        k = -jax.jacfwd(forces, argnums=0)(q, zero, prm)
-        c = -jax.jacfwd(forces, argnums=1)(q, zero, prm)
+    def run(prm, q_guess, tol=1e-13, maxiter=20):
+        """Newton on the static forces (``M a`` at rest: the zeros of ``a(q, 0)``
+        without ``M^-1``), reusing the one compiled function for the Jacobian."""
+        q = jnp.asarray(q_guess, jnp.float64)
+        if "exe" not in compiled:
+            compiled["exe"] = jax.jit(matrices).lower(q, prm).compile(
+                compiler_options=LINEAR_OPTIONS)
+        exe = compiled["exe"]
+        ok = False
+        for _ in range(maxiter):
+            f, m, c, k = exe(q, prm)
+            dq = jnp.linalg.solve(k, f)  # d(forces)/dq = -K
+            q = q + dq
+            if float(jnp.max(jnp.abs(dq))) <= tol * (1.0 + float(jnp.max(jnp.abs(q)))):
+                ok = True
+                break
+        f, m, c, k = exe(q, prm)
         return q, m, c, k, ok
 
     return run
+
+
+class NotExactInFlow(RuntimeError):
+    """The equilibrium depends on the flow speed (a section that narrows under the flow's
+    axial load): ``FlowSpectrum``'s exact dependence on ``u`` does not hold."""
 
 
 class FlowSpectrum:
@@ -103,19 +166,28 @@ class FlowSpectrum:
     eigenvalue solve (tests compare with a direct linearization).
     """
 
-    def __init__(self, model: AbstractModel, prm: dict, q_guess):
+    def __init__(self, model: AbstractModel, prm: dict, q_guess, equilibrium_moves=False):
+        """``equilibrium_moves``: the equilibrium is not ``q_guess`` (a hanging tube
+        stretches under its weight), but it must not depend on ``u``."""
         run = _linear_matrices(model)
         guess = jnp.asarray(q_guess, jnp.float64)
-        out = []
+        out, where = [], []
         for u in (0.0, 1.0):
             p = {k: jnp.asarray(v, jnp.float64) for k, v in prm.items()}
             p["u"] = jnp.asarray(u, jnp.float64)
             q, m, c, k, ok = run(p, guess)
-            deviation = float(jnp.max(jnp.abs(q - guess)))
+            if equilibrium_moves:
+                deviation = float(jnp.max(jnp.abs(q - where[0]))) if where else 0.0
+            else:
+                deviation = float(jnp.max(jnp.abs(q - guess)))
             if not bool(ok) or deviation > 1e-9:
-                raise RuntimeError(f"straight tube is not an equilibrium at u={u} "
-                                   f"(deviation {deviation:.2e})")
+                what = "the equilibrium moves with u" if equilibrium_moves else (
+                    "straight tube is not an equilibrium")
+                raise NotExactInFlow(f"{what} at u={u} (deviation {deviation:.2e}): the "
+                                     "linearization is not M, u C1, K0 + u^2 K2")
+            where.append(q)
             out.append((np.asarray(m), np.asarray(c), np.asarray(k)))
+        self.q_eq = np.asarray(where[0])
         (m0, _, k0), (_, c1, k1) = out
         self.minv = np.linalg.inv(m0)
         self.c1, self.k0, self.k2 = c1, k0, k1 - k0

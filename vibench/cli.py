@@ -146,8 +146,16 @@ def cmd_stability(args) -> int:
                 if hasattr(_registry.case_class(n), "stability")]
         raise BadInput(f"case {case.name} has no linear stability analysis; "
                        f"cases with one: {', '.join(have)}")
+    from vibench._stability import NotExactInFlow
+
     start = time.perf_counter()
-    out = {"case": case.name, "nodes": case.nodes, "params": case.params, **case.stability(),
+    try:
+        result = case.stability()
+    except NotExactInFlow as err:
+        raise BadInput(f"case {case.name} with these parameters has no flow-independent "
+                       f"equilibrium to linearize about ({err}); a section that narrows "
+                       "as it stretches (nu > 0) moves it") from err
+    out = {"case": case.name, "nodes": case.nodes, "params": case.params, **result,
            "time_s": time.perf_counter() - start}
     if args.json:
         print(json.dumps(out))

@@ -4,5 +4,6 @@ import vibench._jax  # noqa: F401  (float64)
 from vibench.models.rod2d import PlanarRod
 from vibench.models.stretch3 import StretchingTube3
 from vibench.models.tube2d import PlanarTube
+from vibench.models.tube3d import SpatialTube
 
-__all__ = ["PlanarRod", "PlanarTube", "StretchingTube3"]
+__all__ = ["PlanarRod", "PlanarTube", "SpatialTube", "StretchingTube3"]

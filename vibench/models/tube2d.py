@@ -197,6 +197,10 @@ class PlanarTube(AbstractModel):
         outlet_pressure = 0.5 * rho_u2 * h * jnp.sum(self.volumes(g, prm))
         return tube + fluid + outlet_pressure - self.potential(g, prm)
 
+    @property
+    def constrained(self) -> bool:  # type: ignore[override]
+        return self.labels
+
     def constraints(self, q, prm):
         if not self.labels:
             return None

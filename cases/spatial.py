@@ -1,0 +1,353 @@
+"""Scenes on SE(3): a free-flying rod, the hanging garden hose, a closed ring of fluid.
+
+All run ``vibench.models.tube3d`` (unit quaternions for the rotations).  The
+rod and the ring are closed and free, so energy, the linear and angular
+momentum vectors (and the ring's fluid momentum) are invariants of the
+semi-discrete model; the hose is open at its outlet and its energy balance
+is the check.  Parameters are dimensionless as in physics.md sec. 8 (``L =
+1``, ``EI = 1``; for tubes ``m + M = 1``, ``beta = M``).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import ClassVar, final
+
+import numpy as np
+
+from vibench._interfaces import AbstractCase, Parameter, Trajectory
+from vibench.models.tube3d import SpatialTube
+
+_POS = {"low": 0.0, "low_inclusive": False}
+
+
+def _quaternions(rotvecs: np.ndarray) -> np.ndarray:
+    from vibench import _lie
+
+    return np.array(_lie.exp(np.asarray(rotvecs, np.float64)))
+
+
+def _centreline(quat: np.ndarray, h: float, gamma: np.ndarray) -> np.ndarray:
+    """Positions whose discrete shear-stretch strain is ``gamma`` (body frame) everywhere."""
+    from vibench import _lie
+
+    mid = np.asarray(_lie.midpoint(quat[:-1], quat[1:]))
+    seg = h * np.asarray(_lie.rotate(mid, np.broadcast_to(gamma, (len(mid), 3))))
+    return np.concatenate([np.zeros((1, 3)), np.cumsum(seg, axis=0)])
+
+
+def _rigid_velocity(quat, r, v0, spin):
+    """Body angular velocities and node velocities of the rigid motion ``(v0, spin)``."""
+    from vibench import _lie
+
+    conj = quat * np.array([1.0, -1.0, -1.0, -1.0])
+    omega = np.asarray(_lie.rotate(conj, np.broadcast_to(spin, r.shape)))
+    return omega, v0 + np.cross(spin, r)
+
+
+@final
+class FreeRod3D(AbstractCase):
+    """A free-free rod in space: a bent and twisted helix flying, spinning and unbending.
+
+    Initial shape: constant strains ``Omega = (twist, 0, curvature)``
+    (a helical rod, stretched by ``stretch``), centred on its centre of mass;
+    velocity: the rigid motion ``(v, spin)`` (spin about a tilted axis) plus a
+    bending rate growing along the rod, so that linear and angular momentum
+    are both non-zero and the motion is large and fully three-dimensional.
+    No gravity, no supports: energy and both momentum vectors are invariants.
+    Stiffness as ``free-rod-2d`` (``EA = GA = 1e3``); ``GJ = EI / (1 + 0.3)``
+    (a circular section, Poisson ratio 0.3).
+    """
+
+    name: ClassVar[str] = "free-rod-3d"
+    description: ClassVar[str] = (
+        "free-free rod in space, bent, twisted and spinning: energy, linear + angular momentum")
+    parameters: ClassVar[dict[str, Parameter]] = {
+        "EI": Parameter(1.0, "bending stiffness", **_POS),
+        "GJ": Parameter(1.0 / 1.3, "torsional stiffness", **_POS),
+        "EA": Parameter(1e3, "axial (stretching) stiffness", **_POS),
+        "GA": Parameter(1e3, "shear stiffness", **_POS),
+        "rhoA": Parameter(1.0, "mass per length", **_POS),
+        "rhoI": Parameter(1e-2, "rotary inertia per length about a diameter (polar: twice)",
+                          **_POS),
+        "curvature": Parameter(3.0, "initial curvature"),
+        "twist": Parameter(2.0, "initial twist (torsion strain)"),
+        "stretch": Parameter(0.03, "initial axial strain", low=-0.5, high=1.0),
+        "spin": Parameter(2.0, "initial rigid rotation rate (axis (1, 1, 2) / sqrt 6)"),
+        "speed": Parameter(0.3, "initial centre-of-mass speed (direction (1, -1, 0.5))"),
+        "bend_rate": Parameter(5.0, "initial rate of change of curvature"),
+    }
+    default_nodes: ClassVar[int] = 16
+    min_nodes: ClassVar[int] = 3
+    default_dt: ClassVar[float] = 2.5e-4
+    default_steps: ClassVar[int] = 10_000
+    convergence: ClassVar[dict] = {"nodes": 4, "t_final": 1.0,
+                                   "params": {"EA": 10.0, "GA": 10.0, "rhoI": 0.1}}
+    diagnostics: ClassVar[frozenset[str]] = frozenset({"energy", "momentum"})
+
+    def make_model(self):
+        return SpatialTube(self.nodes, "free-free", fluid=False)
+
+    def model_params(self):
+        p = self.params
+        out = {k: p[k] for k in ("EI", "GJ", "EA", "GA", "rhoA", "rhoI")}
+        return {**out, "length": 1.0, "gravity": 0.0, "beta": 0.0, "u": 0.0, "nu": 0.0,
+                "chi": 0.0, "volume": 0.0}
+
+    def initial_state(self):
+        p, n = self.params, self.nodes
+        h = 1.0 / (n - 1)
+        s = np.linspace(-0.5, 0.5, n)
+        strain = np.array([p["twist"], 0.0, p["curvature"]])
+        quat = _quaternions(s[:, None] * strain)
+        r = _centreline(quat, h, np.array([1.0 + p["stretch"], 0.0, 0.0]))
+        w = np.ones(n)
+        w[[0, -1]] = 0.5
+        r -= (w[:, None] * r).sum(0) / w.sum()
+        axis = np.array([1.0, 1.0, 2.0]) / np.sqrt(6.0)
+        direction = np.array([1.0, -1.0, 0.5]) / 1.5
+        omega, rdot = _rigid_velocity(quat, r, p["speed"] * direction, p["spin"] * axis)
+        omega = omega + p["bend_rate"] * s[:, None] * np.array([0.0, 1.0, 0.3])
+        return self.model.state(quat, r, omega, rdot, self.model_params())
+
+
+_SPECTRA: dict = {}
+
+
+class _Hose(AbstractCase):
+    """Shared set-up of the cantilevered hose on SE(3)."""
+
+    default_nodes: ClassVar[int] = 16
+    min_nodes: ClassVar[int] = 4
+    max_nodes: ClassVar[int] = 256
+    smoke: ClassVar[dict] = {"nodes": 4, "params": {"EA": 1e3, "GA": 1e3, "rhoI": 1e-2}}
+    diagnostics: ClassVar[frozenset[str]] = frozenset({"energy_balance", "volume"})
+
+    def make_model(self):
+        return SpatialTube(self.nodes, "clamped-free", fluid=True)
+
+    def model_params(self):
+        p = self.params
+        out = {k: p[k] for k in ("beta", "u", "EA", "GA", "rhoI", "gravity", "nu", "chi")}
+        return {**out, "EI": 1.0, "GJ": 1.0 / 1.3, "rhoA": 1.0 - p["beta"], "length": 1.0,
+                "volume": 0.0}
+
+    def deflection(self, s):
+        """Initial deflection (y, z) and velocity (y, z) profiles, unit amplitude."""
+        raise NotImplementedError
+
+    def initial_state(self):
+        m, n = self.model, self.nodes
+        s = np.linspace(0.0, 1.0, n)
+        (y, z), (vy, vz) = self.deflection(s)
+        a = self.params["amplitude"]
+        r = np.stack([s, a * y, a * z], axis=1)
+        # directors along the centreline: small rotations (slopes) about E3 and -E2
+        slope_y, slope_z = (np.gradient(a * c, s, edge_order=2) for c in (y, z))
+        quat = _quaternions(np.stack([0.0 * s, -np.arctan(slope_z), np.arctan(slope_y)], axis=1))
+        rdot = np.stack([0.0 * s, a * vy, a * vz], axis=1)
+        rate_y, rate_z = (np.gradient(a * c, s, edge_order=2) for c in (vy, vz))
+        omega = np.stack([0.0 * s, -rate_z, rate_y], axis=1)
+        r[0], rdot[0], omega[0], quat[0] = 0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0)
+        return m.state(quat, r, omega, rdot, self.model_params())
+
+    def energy_reference(self) -> float:
+        """Energy of the straight tube at rest with its steady flow (the base state)."""
+        m = self.model
+        quat, r = m.straight()
+        z = np.zeros((self.nodes, 3))
+        q, v = m.state(quat, r, z, z, self.model_params())
+        prm = {k: np.float64(x) for k, x in self.model_params().items()}
+        return float(m.energy(q, v, prm))
+
+    @functools.cached_property
+    def spectrum(self):
+        """Linear theory at this case's nodes and parameters, about the hanging equilibrium."""
+        from vibench._stability import FlowSpectrum, LocalChart
+
+        red = self.model.reduced()
+        prm = {k: v for k, v in self.model_params().items() if k != "u"}
+        key = (red.static_key(), tuple(sorted(prm.items())))
+        if key not in _SPECTRA:
+            quat, r = red.straight()
+            z = np.zeros((self.nodes, 3))
+            q_star, _ = red.state(quat, r, z, z, {**prm, "u": 0.0})
+            chart = LocalChart(red, q_star)
+            _SPECTRA[key] = FlowSpectrum(chart, {**prm, "u": 0.0}, np.zeros(chart.n_dof),
+                                         equilibrium_moves=True)
+        return _SPECTRA[key]
+
+    def stability(self, count: int = 3) -> dict:
+        fs = self.spectrum
+        u_c, w_c, kind = fs.critical()
+        lead = fs.leading(self.params["u"])
+        return {"u_critical": u_c, "omega_critical": w_c, "kind": kind,
+                "frequencies": fs.frequencies(self.params["u"], count),
+                "growth_rate": float(lead.real), "u": self.params["u"]}
+
+    def history(self, traj: Trajectory):
+        """The centreline per frame: ``case_r{k}_{x,y,z}`` for every node (for the 3-D picture)."""
+        if traj.status != "ok":
+            return {}
+        quat = traj.q[:, : 7 * self.model.moving].reshape(len(traj.t), -1, 7)
+        r = np.concatenate([np.zeros((len(traj.t), self.model.first, 3)), quat[:, :, 4:]], axis=1)
+        return {f"case_r{k}_{c}": r[:, k, i] for k in range(self.nodes)
+                for i, c in enumerate("xyz")}
+
+    def evaluate(self, traj: Trajectory):
+        from vibench._stability import NotExactInFlow
+
+        try:
+            st = self.stability()
+        except NotExactInFlow:  # a narrowing section: the flow moves the equilibrium
+            st = {"u_critical": None, "kind": None, "growth_rate": None}
+        out = {"case_u": self.params["u"], "case_u_critical": st["u_critical"],
+               "case_kind": st["kind"], "case_growth_rate_theory": st["growth_rate"]}
+        if traj.status == "ok":
+            quat = traj.q[:, : 7 * self.model.moving].reshape(len(traj.t), -1, 7)
+            out["case_out_of_plane"] = float(max(np.max(np.abs(quat[:, :, 6])),
+                                                 np.max(np.abs(quat[:, :, 1:3]))))
+            out["case_tip_amplitude"] = float(np.max(np.linalg.norm(quat[:, -1, 5:], axis=1)))
+        return out
+
+
+_HOSE = {
+    "beta": Parameter(0.2, "mass ratio M / (m + M)", low=0.0, high=0.99),
+    "EA": Parameter(1e4, "axial stiffness (relative to EI / L^2)", **_POS),
+    "GA": Parameter(1e4, "shear stiffness (relative to EI / L^2)", **_POS),
+    "rhoI": Parameter(1e-4, "rotary inertia per length (relative to (m + M) L^2)", **_POS),
+    "gravity": Parameter(10.0, "gravity (m + M) g L^3 / EI along the hanging tube (E1)",
+                         low=0.0, high=1e3),
+    "nu": Parameter(0.0, "Poisson ratio of the wall (section narrows as it stretches)",
+                    low=0.0, high=0.5),
+    "chi": Parameter(0.0, "flattening of the section under bending (Brazier)", low=0.0,
+                     high=10.0),
+    "amplitude": Parameter(0.02, "initial tip deflection, in L", low=0.0, high=0.5),
+}
+
+
+@final
+class GardenHose3D(_Hose):
+    """The hanging garden hose: a cantilever under gravity discharging fluid, in space.
+
+    Clamped at the top (node 0, pointing along ``E1``, the direction of
+    gravity), open at the bottom.  Above the critical flow speed of its own
+    linearization (about the hanging, stretched equilibrium) it flutters;
+    started with a tip deflection in ``E2`` and a tip velocity in ``E3``
+    (``motion = whirl``), the motion is three-dimensional and grows until the
+    geometric nonlinearity bounds it (a limit cycle).  ``motion = planar``
+    starts it in the ``(E1, E2)`` plane: the in-plane cross-check with
+    ``cantilever-flutter`` (set ``gravity = 0`` and that case's stiffnesses).
+    Default flow: ``u = 1.2 u_cf`` at the defaults (``u_cf = 6.3178``, 16 nodes,
+    from ``vibench stability``; the tests recompute the ratio).  Cosserat
+    regularization ``EA = GA = 1e4``, ``rhoI = 1e-4``: the shear-rotation
+    frequency ``1e4`` allows steps up to about ``2e-4`` for the schemes that
+    are explicit in the strains.  ``nu``, ``chi`` switch on the strain-dependent
+    section (the collapsible variant).
+    """
+
+    name: ClassVar[str] = "garden-hose-3d"
+    description: ClassVar[str] = (
+        "hanging cantilever under gravity with flow above its critical speed: 3-D flutter "
+        "to a limit cycle")
+    parameters: ClassVar[dict[str, Parameter]] = {
+        **_HOSE,
+        "u": Parameter(7.581, "dimensionless flow speed U L sqrt(M / EI)", low=0.0, high=50.0),
+        "motion": Parameter("whirl", "initial data: whirl (3-D) or planar (in the E1-E2 plane)",
+                            choices=("whirl", "planar")),
+    }
+    default_dt: ClassVar[float] = 1e-4
+    default_steps: ClassVar[int] = 30_000
+
+    def deflection(self, s):
+        shape = s**2
+        if self.params["motion"] == "planar":
+            return (shape, 0.0 * s), (0.0 * s, 0.0 * s)
+        return (shape, 0.0 * s), (0.0 * s, 10.0 * shape)
+
+
+@final
+class FluidRing(AbstractCase):
+    """A closed loop of tube with fluid circulating in it, flying free in space.
+
+    The ring's natural shape is a circle (natural curvature ``2 pi / L``
+    about ``E3``; the discrete polygon with unstrained segments).  Initial
+    data: the circle deformed out of plane by ``amplitude * cos(2 phi)`` (the
+    directors tilted with it, so that the stiff shear modes stay quiet),
+    spinning rigidly about a tilted axis, with the
+    fluid circulating at the dimensionless speed ``u`` (flux ``u / sqrt(beta)``
+    through the undeformed section).  Closed and free: energy, linear and
+    angular momentum, and the fluid's momentum ``sum p_psi`` (the relabelling
+    symmetry) are invariants; the fluid's total volume is fixed by the
+    constraints.  ``nu``, ``chi``: the strain-dependent section.
+    """
+
+    name: ClassVar[str] = "fluid-ring"
+    description: ClassVar[str] = (
+        "closed loop of tube with circulating fluid: energy, angular and fluid momentum")
+    parameters: ClassVar[dict[str, Parameter]] = {
+        "beta": Parameter(0.3, "mass ratio M / (m + M)", low=0.0, low_inclusive=False,
+                          high=0.99),
+        "u": Parameter(2.0, "dimensionless circulation speed", low=0.0, high=50.0),
+        "EA": Parameter(1e3, "axial stiffness", **_POS),
+        "GA": Parameter(1e3, "shear stiffness", **_POS),
+        "rhoI": Parameter(1e-3, "rotary inertia per length", **_POS),
+        "nu": Parameter(0.0, "Poisson ratio of the wall", low=0.0, high=0.5),
+        "chi": Parameter(0.0, "flattening of the section under bending", low=0.0, high=10.0),
+        "amplitude": Parameter(0.02, "initial out-of-plane deflection, in L", low=0.0,
+                               high=0.2),
+        "spin": Parameter(3.0, "initial rigid rotation rate (axis (1, 0, 1) / sqrt 2)"),
+    }
+    default_nodes: ClassVar[int] = 12
+    min_nodes: ClassVar[int] = 6
+    max_nodes: ClassVar[int] = 256
+    default_dt: ClassVar[float] = 2.5e-4
+    default_steps: ClassVar[int] = 10_000
+    smoke: ClassVar[dict] = {"nodes": 6, "params": {}}
+    diagnostics: ClassVar[frozenset[str]] = frozenset({"energy", "momentum", "volume"})
+
+    def make_model(self):
+        return SpatialTube(self.nodes, "ring", fluid=True)
+
+    def _shape(self):
+        n, a = self.nodes, self.params["amplitude"]
+        h = 1.0 / n
+        radius = h / (2.0 * np.sin(np.pi / n))  # the polygon with unstrained segments
+        phi = 2.0 * np.pi * np.arange(n) / n
+        r = radius * np.stack([np.cos(phi), np.sin(phi), 0.0 * phi], axis=1)
+        r[:, 2] = a * np.cos(2.0 * phi)
+        # directors: the tangent of the circle, tilted with the out-of-plane slope
+        slope = -2.0 * a * np.sin(2.0 * phi) / radius
+        quat = _quaternions(np.stack([0.0 * phi, 0.0 * phi, phi + np.pi / 2], axis=1))
+        tilt = _quaternions(np.stack([0.0 * phi, -np.arctan(slope), 0.0 * phi], axis=1))
+        from vibench import _lie
+
+        return np.asarray(_lie.multiply(quat, tilt)), r
+
+    def _base_params(self):
+        p = self.params
+        return {"beta": p["beta"], "u": 0.0, "EA": p["EA"], "GA": p["GA"], "rhoI": p["rhoI"],
+                "nu": p["nu"], "chi": p["chi"], "EI": 1.0, "GJ": 1.0 / 1.3,
+                "rhoA": 1.0 - p["beta"], "length": 1.0, "gravity": 0.0}
+
+    @functools.cached_property
+    def _volume(self) -> float:
+        import jax.numpy as jnp
+
+        quat, r = self._shape()
+        prm = {k: jnp.asarray(v, jnp.float64) for k, v in self._base_params().items()}
+        return float(jnp.sum(self.model.volumes(jnp.asarray(quat), jnp.asarray(r), prm))
+                     / self.nodes)
+
+    def model_params(self):
+        # the circulation enters through the label rates, not a prescribed inflow (u = 0)
+        return {**self._base_params(), "volume": self._volume}
+
+    def initial_state(self):
+        quat, r = self._shape()
+        w = np.ones(self.nodes)
+        r = r - (w[:, None] * r).sum(0) / w.sum()
+        axis = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
+        omega, rdot = _rigid_velocity(quat, r, np.zeros(3), self.params["spin"] * axis)
+        flux = self.params["u"] / np.sqrt(self.params["beta"])
+        return self.model.state(quat, r, omega, rdot, self.model_params(), label_rate=-flux)
