@@ -421,3 +421,52 @@ def test_scaling_and_long_time_charts_on_empty_or_failed_frames():
     assert plotting.scaling_points(pd.DataFrame()).empty
     texts = [t.get_text() for t in plotting.long_time_chart(failed).axes[0].texts]
     assert "no successful runs with this measure and a time" in texts
+
+
+def test_momentum_history_adds_a_fluid_panel_when_present():
+    hist = history_df()
+    fig = plotting.momentum_history(hist)
+    assert len(fig.axes) == 2
+    hist["fluid_momentum_error"] = 1e-15 * hist["t"]
+    fig = plotting.momentum_history(hist)
+    assert [ax.get_title() for ax in fig.axes] == ["linear", "angular", "fluid"]
+    assert len(visible_lines(fig.axes[2])) == len(SCHEMES)
+
+
+def whirl_df(nodes=4, frames=60):
+    t = np.linspace(0.0, 4.0, frames)
+    rows = []
+    for k, scheme in enumerate(SCHEMES):
+        amp = 0.02 * np.exp(t) / (1 + 0.02 * np.exp(t))  # growth to a limit cycle
+        d = {"scheme": scheme, "t": t}
+        for j in range(nodes):
+            s = j / (nodes - 1)
+            d[f"case_r{j}_x"] = s + 0 * t
+            d[f"case_r{j}_y"] = amp * s**2 * np.cos(15 * t + k)
+            d[f"case_r{j}_z"] = amp * s**2 * np.sin(15 * t + k)
+        rows.append(pd.DataFrame(d))
+    return pd.concat(rows, ignore_index=True)
+
+
+def test_centreline_reads_the_node_columns():
+    r = plotting.centreline(whirl_df(nodes=5, frames=7)[lambda d: d.scheme == SCHEMES[0]])
+    assert r.shape == (7, 5, 3)
+    np.testing.assert_allclose(r[:, -1, 0], 1.0)
+
+
+def test_whirl_chart_one_row_per_scheme_with_a_3d_panel():
+    fig = plotting.whirl_chart(whirl_df(), "hose")
+    assert len(fig.axes) == 3 * len(SCHEMES)
+    growth, top, space = fig.axes[:3]
+    assert growth.get_yscale() == "log" and growth.get_title() == sorted(SCHEMES)[0]
+    assert len(top.collections) == 1  # the tip path, coloured by time
+    t = np.linspace(0.0, 4.0, 60)  # whirl_df's frames: those in the last _SNAP_SPAN are drawn
+    late = int((t >= 4.0 - plotting._SNAP_SPAN).sum())
+    assert space.name == "3d" and len(space.lines) == min(late, plotting._SNAPSHOTS)
+    tip = growth.get_lines()[0].get_ydata()
+    assert tip[-1] > 10 * tip[0]
+
+
+def test_whirl_chart_without_centreline_notes():
+    fig = plotting.whirl_chart(history_df())
+    assert len(fig.axes) == 1 and fig.axes[0].texts

@@ -517,3 +517,60 @@ def test_equal_accuracy_summary_without_baselines():
     rows = _long_time_rows()
     rows = rows[rows["scheme"] == "spacetime-vi"]
     assert _report.equal_accuracy_summary(rows) == "No diffrax scheme ran here: no ratio."
+
+
+def _spatial_store(path):
+    from tests.test_plotting import whirl_df
+
+    store = ResultStore(path)
+    t = np.linspace(0.0, 2.5, 20)
+    for scheme, drift in (("spacetime-vi", 1e-14), ("diffrax-tsit5", 1e-10)):
+        _add(store, pd.DataFrame({"t": t, "energy_error": 1e-6 * np.sin(t),
+                                  "momentum_error": 1e-15 * t,
+                                  "angular_momentum_error": 1e-14 * t,
+                                  "rotation_drift": drift * t}),
+             study="spatial", case="free-rod-3d", scheme=scheme, nodes=16, dt=2.5e-4,
+             steps=10000, status="ok", energy_error=1e-6, momentum_error=1e-15,
+             angular_momentum_error=1e-14, rotation_drift=drift)
+        _add(store, pd.DataFrame({"t": t, "energy_error": 1e-5 * np.sin(t),
+                                  "momentum_error": 1e-15 * t,
+                                  "angular_momentum_error": 1e-14 * t,
+                                  "fluid_momentum_error": 1e-13 * t,
+                                  "volume_error": 1e-15 + 0 * t, "rotation_drift": drift * t}),
+             study="spatial", case="fluid-ring", scheme=scheme, nodes=12, dt=2.5e-4,
+             steps=10000, status="ok", energy_error=1e-5, fluid_momentum_error=1e-13,
+             rotation_drift=drift)
+        hist = whirl_df()
+        hist = hist[hist.scheme == scheme].drop(columns="scheme")
+        hist["energy_balance_error"] = 1e-6 * hist["t"]
+        _add(store, hist, study="whirl", case="garden-hose-3d", scheme=scheme, nodes=16,
+             dt=1e-4, steps=40000, status="ok", wall_time_s=8.0, case_u=7.581,
+             case_u_critical=6.3178, case_tip_amplitude=0.35, energy_balance_error=1e-6)
+        _add(store, pd.DataFrame({"t": t, "volume_error": 1e-15 + drift * t}), study="section",
+             case="garden-hose-3d", scheme=scheme, nodes=16, dt=1e-4, steps=5000,
+             status="ok", volume_error=1e-15 + drift, params='{"nu": 0.3}')
+    _add(store, study="in-plane", case="garden-hose-3d", scheme="spacetime-vi", nodes=16,
+         dt=1e-5, steps=2000, status="ok", case_u_critical=5.6054406, case_kind="flutter",
+         case_out_of_plane=0.0)
+    _add(store, study="in-plane", case="cantilever-flutter", scheme="spacetime-vi", nodes=16,
+         dt=1e-5, steps=2000, status="ok", case_u_critical=5.6054406, case_kind="flutter")
+    return store
+
+
+def test_report_spatial_studies(tmp_path):
+    written = write_report(_spatial_store(tmp_path / "out").out_dir)
+    figures = sorted(k for k in written if k.startswith("figures/"))
+    for name in ("free-rod-3d-momentum", "free-rod-3d-rotation", "fluid-ring-momentum",
+                 "garden-hose-3d-whirl", "garden-hose-3d-whirl-energy-balance",
+                 "garden-hose-3d-section-volume"):
+        assert f"figures/{name}.png" in figures, name
+    md = written["report.md"].read_text(encoding="utf-8")
+    for text in ("Long-time runs on SE(3) (study `spatial`)", "| fluid_momentum_error |",
+                 "| rotation_drift |", "Flutter in space to a limit cycle (study `whirl`)",
+                 "1.2 times the critical speed u_cf = 6.32",
+                 "Strain-dependent section (study `section`)",
+                 "In-plane cross-check", "u_cf(3-D) / u_cf(planar) - 1 = 0.0e+00"):
+        assert text in md, text
+    # the cross-check is one section, not one per case
+    assert md.count("In-plane cross-check") == 1
+    assert md.index("In-plane cross-check") > md.index("Case `garden-hose-3d`")

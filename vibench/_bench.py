@@ -17,6 +17,11 @@ Studies (the ``study`` column; the report groups by it):
   the apparent critical speed each scheme reports at each dt.
 - ``dt-limit``: the largest stable dt per scheme and node count, by bisection
   (every try is a row with its status); see ``dt_limit``.
+- ``spatial``: free-rod-3d and fluid-ring at their defaults (energy, linear,
+  angular and fluid momentum, rotation drift); ``whirl``: garden-hose-3d at
+  1.2 u_cf to its limit cycle (centreline histories for the 3-D picture);
+  ``section``: its collapsible variant (volume constraint); ``in-plane``: the
+  planar cantilever on both models (critical speeds, out-of-plane motion).
 
 The tube studies run the time-integration setup ``TUBE``: stiffness and rotary
 inertia softer than the cases' verification defaults (whose shear-rotation
@@ -165,7 +170,9 @@ def tube_cells(quick: bool = False, schemes: tuple[str, ...] = SCHEMES) -> list[
     for s in flutter_schemes:
         if s in EXPENSIVE:
             continue
-        for dt in dts:
+        # the Runge-Kutta baselines' growth rates do not move between the two steps
+        # (their error is far below the variational schemes'): the finer step only
+        for dt in dts[:1] if s in DIFFRAX else dts:
             for factor in (0.9, 1.1):
                 u = round(factor * u_c, 6)
                 cells.append(Cell("cantilever-flutter", s, nodes=nodes, dt=dt,
@@ -200,6 +207,52 @@ def dt_limit(run, scheme: str, nodes: int, steps: int = 400, tries: int = 10) ->
         else:
             break
     return out
+
+
+#: the SE(3) studies (``spatial``, ``whirl``, ``section``, ``in-plane``): which
+#: schemes run each scene (the implicit baseline and Dopri8 cost minutes on the
+#: 3-D models and add nothing the other baselines do not show)
+SPATIAL_SCHEMES = {
+    "free-rod-3d": ("spacetime-vi", "spacetime-vi-midpoint", "symplectic-euler",
+                    "diffrax-tsit5", "diffrax-dopri5"),
+    "fluid-ring": ("spacetime-vi", "spacetime-vi-midpoint", "symplectic-euler",
+                   "diffrax-tsit5"),
+}
+#: the hanging hose at 1.2 u_cf: the growth to the limit cycle (t ~ 2.5) and after
+WHIRL_T = 4.0
+WHIRL_DTS = {"spacetime-vi": 1e-4, "spacetime-vi-midpoint": 4e-4, "diffrax-tsit5": 2e-4}
+#: the collapsible variant: a soft hose whose section narrows as it stretches and
+#: flattens as it bends, below its flutter speed
+SECTION = (("nu", 0.3), ("chi", 0.5), ("EA", 3e2), ("GA", 3e2), ("rhoI", 1e-3),
+           ("amplitude", 0.1), ("u", 3.0))
+SECTION_SCHEMES = ("spacetime-vi", "diffrax-tsit5", "diffrax-dopri5")
+#: the in-plane cross-check: the planar cantilever and the 3-D model at the same
+#: nodes and parameters (the cases' verification stiffness, no gravity)
+IN_PLANE = (("beta", 0.2), ("u", 5.0), ("EA", 1e5), ("GA", 1e5), ("rhoI", 1e-5),
+            ("amplitude", 1e-3))
+IN_PLANE_NODES = 16
+
+
+def spatial_cells(quick: bool = False, schemes: tuple[str, ...] = SCHEMES) -> list[Cell]:
+    """The SE(3) scenes: momentum maps, the whirling hose, the changing section."""
+    if quick:  # the pipeline's smoke: one small SE(3) run (each 3-D model compiles for ~15 s)
+        return [Cell("free-rod-3d", s, nodes=4, steps=200, study="spatial")
+                for s in schemes[:1]]
+    cells: list[Cell] = []
+    for case, members in SPATIAL_SCHEMES.items():
+        cells += [Cell(case, s, study="spatial") for s in members if s in schemes]
+    for s, dt in WHIRL_DTS.items():
+        if s in schemes:
+            cells.append(Cell("garden-hose-3d", s, dt=dt, steps=int(round(WHIRL_T / dt)),
+                              frames=401, study="whirl"))
+    cells += [Cell("garden-hose-3d", s, dt=1e-4, steps=5000, params=SECTION, study="section")
+              for s in SECTION_SCHEMES if s in schemes]
+    planar = IN_PLANE + (("gravity", 0.0), ("motion", "planar"))
+    cells.append(Cell("garden-hose-3d", "spacetime-vi", nodes=IN_PLANE_NODES, dt=1e-5,
+                      steps=2000, params=planar, study="in-plane"))
+    cells.append(Cell("cantilever-flutter", "spacetime-vi", nodes=IN_PLANE_NODES, dt=1e-5,
+                      steps=2000, params=IN_PLANE, study="in-plane"))
+    return cells
 
 
 #: the quick grid (a smoke test of the pipeline): one variational scheme, one baseline
@@ -250,5 +303,5 @@ def grid(quick: bool = False, schemes: tuple[str, ...] | None = None) -> list[Ce
         cells.append(Cell("free-rod-2d", p, study="long", **rod_long))
     # the quick grid smokes the speed studies with the first scheme only
     speed = tuple(schemes[:1]) if quick else tuple(schemes) + peers
-    return (cells + tube_cells(quick, schemes) + scaling_cells(speed, quick)
-            + long_time_cells(speed, quick))
+    return (cells + tube_cells(quick, schemes) + spatial_cells(quick, schemes)
+            + scaling_cells(speed, quick) + long_time_cells(speed, quick))

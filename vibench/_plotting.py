@@ -347,6 +347,7 @@ _HISTORY_LABELS = {
     "energy_error": "|E(t) - E(0)| / |E(0)|",
     "energy_balance_error": "|E(t) - E(0) - ∫P dt| / energy scale",
     "volume_error": "|volume / constraint residual|",
+    "rotation_drift": "max_i | |quaternion_i| - 1 |",
 }
 
 
@@ -365,14 +366,89 @@ def volume_history(hist: pd.DataFrame, title: str | None = None) -> Figure:
 
 
 def momentum_history(hist: pd.DataFrame, title: str | None = None) -> Figure:
-    """Linear and angular momentum errors against time, side by side."""
-    fig, axes = _new_figure(ncols=2, width=9.0, height=3.8)
-    _history_panel(axes[0], hist, "momentum_error", "linear momentum error")
-    _history_panel(axes[1], hist, "angular_momentum_error", "angular momentum error")
-    axes[0].set_title("linear", fontsize="medium")
-    axes[1].set_title("angular", fontsize="medium")
-    _legend(axes[1] if axes[1].lines else axes[0])
+    """Linear and angular momentum errors against time, side by side (and the fluid's
+    momentum, where the history has it: a closed loop of fluid)."""
+    panels = [("momentum_error", "linear"), ("angular_momentum_error", "angular")]
+    if np.isfinite(_num(hist, "fluid_momentum_error")).any():
+        panels.append(("fluid_momentum_error", "fluid"))
+    fig, axes = _new_figure(ncols=len(panels), width=4.5 * len(panels), height=3.8)
+    for ax, (col, name) in zip(axes, panels, strict=True):
+        _history_panel(ax, hist, col, f"{name} momentum error")
+        ax.set_title(name, fontsize="medium")
+    with_lines = [ax for ax in axes if ax.lines]
+    _legend(with_lines[-1] if with_lines else axes[-1])
     return _finish(fig, axes, title)
+
+
+def rotation_history(hist: pd.DataFrame, title: str | None = None) -> Figure:
+    """max_i | |quaternion_i| - 1 | against time per scheme (zeros clipped to 1e-17)."""
+    return energy_history(hist, title, column="rotation_drift")
+
+
+def centreline(hist: pd.DataFrame) -> np.ndarray:
+    """Node positions per history row, ``(rows, nodes, 3)``, from ``case_r{k}_{x,y,z}``."""
+    nodes = 0
+    while f"case_r{nodes}_x" in hist.columns:
+        nodes += 1
+    return np.stack([np.stack([_num(hist, f"case_r{k}_{c}").to_numpy() for c in "xyz"],
+                              axis=-1) for k in range(nodes)], axis=1)
+
+
+#: snapshots of the centreline drawn in the 3-D panel, over the last ``_SNAP_SPAN`` of a run
+_SNAPSHOTS, _SNAP_SPAN = 12, 0.5
+
+
+def whirl_chart(hist: pd.DataFrame, title: str | None = None) -> Figure:
+    """The hanging hose in space, one row per scheme.
+
+    Left: the tip's distance from the hanging axis against time (the growth to
+    the limit cycle, log scale).  Middle: the tip's path seen from below (the
+    ``(y, z)`` plane), coloured by time.  Right: the centreline in 3-D at
+    ``_SNAPSHOTS`` instants over the run's last ``_SNAP_SPAN`` time units.
+    """
+    schemes = [s for s in _schemes(hist)
+               if np.isfinite(_num(hist[hist["scheme"].astype(object).eq(s)], "case_r0_x")).any()]
+    rows = max(1, len(schemes))
+    fig = Figure(figsize=(12.0, 3.6 * rows), layout="constrained")
+    if not schemes:
+        ax = fig.add_subplot(1, 1, 1)
+        _blank(ax, "no centreline histories")
+        return _finish(fig, [ax], title)
+    flat = []
+    for i, scheme in enumerate(schemes):
+        mine = hist[hist["scheme"].astype(object).eq(scheme)]
+        mine = mine.iloc[np.argsort(_num(mine, "t").to_numpy(), kind="stable")]
+        t, r = _num(mine, "t").to_numpy(), centreline(mine)
+        tip = r[:, -1]
+        color = scheme_color(scheme)
+        ax = fig.add_subplot(rows, 3, 3 * i + 1)
+        ax.plot(t, np.maximum(np.hypot(tip[:, 1], tip[:, 2]), _FLOOR), color=color, lw=1.0)
+        ax.set_yscale("log")
+        ax.set_xlabel("t")
+        ax.set_ylabel("tip distance from the axis")
+        ax.set_title(scheme, fontsize="medium")
+        top = fig.add_subplot(rows, 3, 3 * i + 2)
+        top.scatter(tip[:, 1], tip[:, 2], c=t, cmap="viridis", s=4)
+        top.set_aspect("equal", adjustable="datalim")
+        top.set_xlabel("tip y")
+        top.set_ylabel("tip z")
+        top.set_title("tip path from below (colour: t)", fontsize="medium")
+        space = fig.add_subplot(rows, 3, 3 * i + 3, projection="3d")
+        late = np.nonzero(t >= t[-1] - _SNAP_SPAN)[0]
+        pick = late[np.unique(np.linspace(0, len(late) - 1, _SNAPSHOTS).round().astype(int))]
+        for j, k in enumerate(pick):
+            shade = 0.25 + 0.75 * (j + 1) / len(pick)
+            space.plot(r[k, :, 1], r[k, :, 2], -r[k, :, 0], color=color, alpha=shade, lw=1.2)
+        reach = max(float(np.abs(r[pick][:, :, 1:]).max()), 1e-12)
+        space.set_xlim(-reach, reach)
+        space.set_ylim(-reach, reach)
+        space.set_box_aspect((1.0, 1.0, 1.6), zoom=0.85)
+        space.set_xlabel("y")
+        space.set_ylabel("z")
+        space.set_zlabel("-x")
+        space.set_title(f"centreline, last {_SNAP_SPAN:g} of t", fontsize="medium")
+        flat += [ax, top]
+    return _finish(fig, flat, title)
 
 
 def _declared_line(ax, dt: np.ndarray, err: np.ndarray, order: float, color: str) -> None:

@@ -36,8 +36,8 @@ LONG_COLUMNS = [
 CONVERGENCE_COLUMNS = [
     "scheme", "nodes", "dt", "rtol", "status", "error_vs_reference", "wall_time_s", "num_steps",
 ]
-STUDY_ORDER = {"long": 0, "convergence": 1, "stability": 2, "flutter": 3, "dt-limit": 4,
-               "scaling": 5, "long-time": 6}
+STUDY_ORDER = {"long": 0, "spatial": 0, "convergence": 1, "stability": 2, "flutter": 3,
+               "whirl": 3, "section": 4, "dt-limit": 4, "scaling": 5, "long-time": 6}
 FAILURE_COLUMNS = ["study", "scheme", "nodes", "dt", "steps", "status", "reason", "failed_step"]
 TUBE_CASES = ("cantilever-flutter", "supported-pipe", "collapsible-tube")
 APPARENT_COLUMNS = ["scheme", "dt", "u_app", "u_critical", "rel_shift", "sign_ok", "note"]
@@ -575,10 +575,13 @@ def provenance_blocks(prov: dict) -> list:
     return blocks + [Table(pd.DataFrame(items, columns=["item", "value"]))]
 
 
-def long_blocks(store: ResultStore, case: str, rows: pd.DataFrame) -> list:
-    cols = LONG_COLUMNS + (["energy_balance_error"] if _has_values(rows, "energy_balance_error")
-                           else [])
-    blocks: list = [Heading("Long-time runs (study `long`)", 3), Table(_present(rows, cols))]
+def long_blocks(store: ResultStore, case: str, rows: pd.DataFrame,
+                study: str = "long") -> list:
+    extra = [c for c in ("energy_balance_error", "fluid_momentum_error", "rotation_drift")
+             if _has_values(rows, c)]
+    title = "Long-time runs" if study == "long" else "Long-time runs on SE(3)"
+    blocks: list = [Heading(f"{title} (study `{study}`)", 3),
+                    Table(_present(rows, LONG_COLUMNS + extra))]
     hist = history_frame(store, rows)
     if hist.empty:
         return blocks + [Para("No histories stored for these runs.")]
@@ -601,6 +604,91 @@ def long_blocks(store: ResultStore, case: str, rows: pd.DataFrame) -> list:
                             plots.momentum_history(hist, f"{case}: momenta")))
     else:
         blocks.append(Para("Momentum errors: not applicable to this case."))
+    if _has_values(hist, "rotation_drift"):
+        blocks.append(Image(f"{_slug(case)}-rotation", f"{case}: quaternion norm drift over time",
+                            plots.rotation_history(hist, f"{case}: rotation drift")))
+        blocks.append(Para(ROTATION_NOTE))
+    return blocks
+
+
+ROTATION_NOTE = (
+    "Rotation drift: `max_i | |quaternion_i| - 1 |`. The variational schemes move each "
+    "node's rotation by a Cayley step (a unit quaternion times a unit quaternion), so "
+    "their drift is round-off; the Runge-Kutta baselines integrate `q' = q (0, omega) / 2` "
+    "and nothing projects it back.")
+WHIRL_COLUMNS = ["scheme", "nodes", "dt", "steps", "status", "wall_time_s", "compile_time_s",
+                 "newton_iterations", "energy_balance_error", "volume_error", "rotation_drift",
+                 "case_u", "case_u_critical", "case_tip_amplitude"]
+SECTION_COLUMNS = ["scheme", "nodes", "dt", "steps", "status", "wall_time_s", "compile_time_s",
+                   "volume_error", "energy_balance_error", "rotation_drift"]
+IN_PLANE_COLUMNS = ["case", "scheme", "nodes", "status", "case_u_critical", "case_kind",
+                    "case_out_of_plane", "case_tip_amplitude"]
+
+
+def whirl_blocks(store: ResultStore, case: str, rows: pd.DataFrame) -> list:
+    """Study `whirl`: the hanging hose above its critical speed, to its limit cycle."""
+    from vibench import _plotting as plots
+
+    blocks: list = [Heading("Flutter in space to a limit cycle (study `whirl`)", 3),
+                    Table(_present(rows, WHIRL_COLUMNS))]
+    u, u_c = _floats(rows, "case_u").dropna(), _floats(rows, "case_u_critical").dropna()
+    if len(u) and len(u_c):
+        blocks.append(Para(
+            f"Flow speed u = {fmt_value(u.iloc[0])}, {fmt_value(u.iloc[0] / u_c.iloc[0])} times "
+            f"the critical speed u_cf = {fmt_value(u_c.iloc[0])} of the model's own "
+            "linearization about its hanging equilibrium. `case_tip_amplitude`: the largest "
+            "distance of the tip from the hanging axis; the cost is `wall_time_s` (compile "
+            "excluded) for the whole run."))
+    hist = history_frame(store, rows)
+    blocks.append(Image(f"{_slug(case)}-whirl", f"{case}: the motion in space",
+                        plots.whirl_chart(hist, f"{case}: growth to the limit cycle")))
+    if _has_values(hist, "energy_balance_error"):
+        blocks.append(Image(f"{_slug(case)}-whirl-energy-balance",
+                            f"{case}: energy balance over time",
+                            plots.energy_history(hist, f"{case}: energy balance",
+                                                 column="energy_balance_error")))
+    return blocks
+
+
+def section_blocks(store: ResultStore, case: str, rows: pd.DataFrame) -> list:
+    """Study `section`: the strain-dependent cross-section and the volume constraint."""
+    from vibench import _plotting as plots
+
+    blocks: list = [
+        Heading("Strain-dependent section (study `section`)", 3),
+        Para("The section narrows as the tube stretches and flattens as it bends, "
+             "`A = A0 |Gamma|^(-2 nu) / (1 + chi (Omega_2^2 + Omega_3^2))`. The variational "
+             "schemes solve the volume constraint `Q = A |Gamma|` in every step; the "
+             "baselines hold it at acceleration level only, so their residual drifts."),
+        Table(_present(rows, SECTION_COLUMNS))]
+    hist = history_frame(store, rows)
+    if _has_values(hist, "volume_error"):
+        blocks.append(Image(f"{_slug(case)}-section-volume", f"{case}: volume error over time",
+                            plots.volume_history(hist, f"{case}: volume (changing section)")))
+    return blocks
+
+
+def in_plane_blocks(table: pd.DataFrame) -> list:
+    """Study `in-plane`: the planar cantilever on the planar and on the 3-D model."""
+    if "study" not in table.columns:
+        return []
+    rows = table[table["study"].astype(object).eq("in-plane")]
+    if rows.empty:
+        return []
+    blocks: list = [
+        Heading("In-plane cross-check: the 3-D model restricted to a plane"),
+        Para("The clamped-free cantilever at the same nodes and parameters on the planar "
+             "model (`cantilever-flutter`) and on the SE(3) model (`garden-hose-3d` with "
+             "`gravity = 0`, `motion = planar`): critical speeds of each model's own "
+             "linearization, and the largest out-of-plane coordinate (z and the quaternions' "
+             "out-of-plane parts) the 3-D run reached from in-plane data."),
+        Table(_present(rows, IN_PLANE_COLUMNS))]
+    u_c = {str(c): _floats(g, "case_u_critical").dropna()
+           for c, g in rows.groupby(rows["case"].astype(str))}
+    planar, spatial = u_c.get("cantilever-flutter"), u_c.get("garden-hose-3d")
+    if planar is not None and spatial is not None and len(planar) and len(spatial):
+        rel = spatial.iloc[0] / planar.iloc[0] - 1.0
+        blocks.append(Para(f"u_cf(3-D) / u_cf(planar) - 1 = {rel:.1e}."))
     return blocks
 
 
@@ -773,8 +861,14 @@ def case_blocks(store: ResultStore, case: str, rows: pd.DataFrame) -> list:
     studies = rows["study"].astype(object).fillna("(none)")
     for study in sorted(studies.unique(), key=_study_key):
         mine = rows[studies == study]
-        if study == "long":
-            blocks += long_blocks(store, case, mine)
+        if study in ("long", "spatial"):
+            blocks += long_blocks(store, case, mine, str(study))
+        elif study == "whirl":
+            blocks += whirl_blocks(store, case, mine)
+        elif study == "section":
+            blocks += section_blocks(store, case, mine)
+        elif study == "in-plane":
+            continue  # with the other model's run, below the cases
         elif study == "convergence":
             blocks += convergence_blocks(case, mine)
         elif study == "stability" and case == "stretch3":
@@ -804,6 +898,7 @@ def report_blocks(store: ResultStore) -> list:
         cases = table["case"].astype(object).fillna("(no case)")
         for case in sorted(cases.unique(), key=str):
             blocks += case_blocks(store, str(case), table[cases == case].reset_index(drop=True))
+        blocks += in_plane_blocks(table)
     return blocks + critical_speed_blocks(store.out_dir)
 
 
