@@ -19,11 +19,16 @@ ENV = {
 }
 
 
+#: the test suite on two worker processes (pytest-xdist); a case's conformance tests
+#: share a worker (``--dist loadgroup``), so its compiled code is built once there
+WORKERS = ["-n", "2", "--dist", "loadgroup"]
+
+
 @nox.session
 def tests(session):
     """The test suite, conformance run over every registered scheme and case included."""
     session.install("-e", ".[test]")
-    session.run("pytest", *session.posargs, env=ENV)
+    session.run("pytest", *WORKERS, *session.posargs, env=ENV)
 
 
 #: ``nox -s bench -- --compare`` fails when a benchmark's best time (the least

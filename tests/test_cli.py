@@ -62,6 +62,13 @@ def test_failing_run_is_data_with_exit_1(capsys):
     assert row["failed_step"] is not None and row["energy_error"] is None
 
 
+def test_bench_of_an_unknown_case_is_bad_input_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "b"
+    assert main(["bench", "--quick", "--case", "no-such", "--out", str(out)]) == 2
+    assert "allowed: cantilever-flutter" in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_report_on_a_directory_without_results_is_bad_input(tmp_path, capsys):
     assert main(["report", str(tmp_path)]) == 2
     assert "no stored results" in capsys.readouterr().err
@@ -77,7 +84,8 @@ def test_interrupted_bench_resumes_without_recomputing_or_losing_cells(tmp_path)
     # a child of a background job inherits an ignored SIGINT: the child turns Ctrl-C
     # back into KeyboardInterrupt before it runs the command line
     start = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler);"
-             f" sys.argv = ['vibench', 'bench', '--quick', '--out', {str(out)!r}];"
+             f" sys.argv = ['vibench', 'bench', '--quick', '--case', 'stretch3', '--out',"
+             f" {str(out)!r}];"
              " runpy.run_module('vibench', run_name='__main__')")
     cmd = [sys.executable, "-c", start]
     log = open(tmp_path / "first.log", "w")

@@ -88,7 +88,8 @@ MOMENTUM_PAIRS = [(s, c) for s, c in PAIRS if "momentum" in CASES[c].diagnostics
 @pytest.mark.parametrize("scheme, case", _pairs(MOMENTUM_PAIRS))
 def test_declared_conservation_properties_hold(scheme, case):
     conserved = SCHEMES[scheme]().conserved(make_case(case, None, {}).model)
-    steps = 1000
+    # a momentum claim alone needs no long run; the energy test compares 1e3 and 1e4 steps
+    steps = 1000 if "energy_bounded" in conserved else 200
     row, _ = run_cell(Cell(case, scheme, steps=steps, dt=1e-4, frames=101))
     assert row["status"] == "ok", row["reason"]
     # exact momentum maps: round-off per step, accumulated over the steps

@@ -218,9 +218,10 @@ SPATIAL_SCHEMES = {
     "fluid-ring": ("spacetime-vi", "spacetime-vi-midpoint", "symplectic-euler",
                    "diffrax-tsit5"),
 }
-#: the hanging hose at 1.2 u_cf: the growth to the limit cycle (t ~ 2.5) and after
-WHIRL_T = 4.0
-WHIRL_DTS = {"spacetime-vi": 1e-4, "spacetime-vi-midpoint": 4e-4, "diffrax-tsit5": 2e-4}
+#: the hanging hose at 1.2 u_cf: the growth to the limit cycle (t ~ 2) and after;
+#: Tsit5 is unstable at dt = 2e-4 (the shear-rotation frequency is 1e4)
+WHIRL_T = 3.5
+WHIRL_DTS = {"spacetime-vi": 1e-4, "spacetime-vi-midpoint": 4e-4, "diffrax-tsit5": 1e-4}
 #: the collapsible variant: a soft hose whose section narrows as it stretches and
 #: flattens as it bends, below its flutter speed
 SECTION = (("nu", 0.3), ("chi", 0.5), ("EA", 3e2), ("GA", 3e2), ("rhoI", 1e-3),

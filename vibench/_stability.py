@@ -107,8 +107,9 @@ def _linear_matrices(model: AbstractModel):
     return _LINEAR[key]
 
 
-#: XLA optimization level of the linearization: it runs a handful of times per
-#: model shape, and its third-order derivatives compile in half the time at 0
+#: XLA optimization level of a Lie-group model's linearization (in its chart): it
+#: runs a handful of times per model shape, and its third-order derivatives
+#: compile in half the time at 0
 LINEAR_OPTIONS = {"xla_backend_optimization_level": 0}
 
 
@@ -134,8 +135,10 @@ def _build_linear_matrices(model: AbstractModel):
         without ``M^-1``), reusing the one compiled function for the Jacobian."""
         q = jnp.asarray(q_guess, jnp.float64)
         if "exe" not in compiled:
-            compiled["exe"] = jax.jit(matrices).lower(q, prm).compile(
-                compiler_options=LINEAR_OPTIONS)
+            # a chart of a Lie-group model: compile-bound (see LINEAR_OPTIONS); a planar
+            # model compiles in seconds and runs its Jacobian at up to 512 nodes
+            options = LINEAR_OPTIONS if isinstance(model, LocalChart) else None
+            compiled["exe"] = jax.jit(matrices).lower(q, prm).compile(compiler_options=options)
         exe = compiled["exe"]
         ok = False
         for _ in range(maxiter):

@@ -178,6 +178,11 @@ def empty_factors(pattern: BlockPattern):
     return z, z, z
 
 
+#: an update this large a fraction of the last, with freshly factored Jacobian, is at
+#: the round-off floor of the residual (Newton contracts quadratically above it)
+STALL = 0.5
+
+
 def chord_newton(
     blocked_residual: Callable,
     pattern: BlockPattern,
@@ -236,7 +241,10 @@ def chord_newton(
         eta = theta / jnp.maximum(1.0 - theta, 1e-300)
         # the estimate may stop early only when the error left is below the
         # round-off of the unknowns themselves (a momentum update divides it by dt)
-        small = (relative <= tol) | ((theta < 1.0) & (eta * size <= EPS * top))
+        # at the residual's round-off with fresh factors an update stops contracting;
+        # below the absolute test it is converged as far as arithmetic allows
+        stalled = refresh & (it > 0) & (theta > STALL) & (size <= tol * (1.0 + top))
+        small = (relative <= tol) | ((theta < 1.0) & (eta * size <= EPS * top)) | stalled
         done = (small & ~grew) | ~jnp.isfinite(size)
         # only a rate seen with no refresh on this step describes carried factors
         chord = jnp.where(n_ref > 0, 1.0, jnp.where(it > 0, theta, theta_chord))

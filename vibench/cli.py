@@ -65,6 +65,9 @@ def _parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="the default grid: table and report")
     bench.add_argument("--quick", action="store_true", help="a small grid (smoke test)")
     bench.add_argument("--out", type=Path, default=None)
+    bench.add_argument("--case", action="append", default=None, metavar="NAME",
+                       help="only the grid's cells of this case (repeatable); the adaptive "
+                            "dt-limit and u_cf(beta) studies run with the full grid only")
     rep = sub.add_parser("report", help="rebuild the report from stored results")
     rep.add_argument("dir", type=Path)
     return p
@@ -169,7 +172,17 @@ def cmd_bench(args) -> int:
     from vibench._sweep import sweep
 
     out = args.out or (DEFAULT_OUT.with_name("quick") if args.quick else DEFAULT_OUT)
-    return sweep(out, quick=args.quick)
+    if not args.case:
+        return sweep(out, quick=args.quick)
+    from vibench import _registry
+    from vibench._bench import grid
+
+    known = _registry.names("case")
+    unknown = [c for c in args.case if c not in known]
+    if unknown:
+        raise BadInput(f"unknown case {unknown[0]!r}; allowed: {', '.join(sorted(known))}")
+    cells = [c for c in grid(args.quick) if c.case in args.case]
+    return sweep(out, quick=args.quick, cells=cells)
 
 
 def cmd_report(args) -> int:
