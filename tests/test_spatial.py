@@ -121,8 +121,8 @@ def test_fluid_ring_keeps_its_fluid_momentum_and_volume_without_energy_drift():
 
 #: the collapsible variant (the bench's ``section`` study): a soft hose whose section
 #: narrows as it stretches and flattens as it bends
-SECTION = (("nu", 0.3), ("chi", 0.5), ("EA", 3e2), ("GA", 3e2), ("rhoI", 1e-3),
-           ("amplitude", 0.1), ("u", 3.0))
+SECTION = (("nu", 0.3), ("chi", 0.5), ("EA", 1e3), ("GA", 1e3), ("rhoI", 1e-3),
+           ("beta", 0.5), ("u", 2.0), ("amplitude", 0.05))
 
 
 @HOSE

@@ -223,9 +223,13 @@ SPATIAL_SCHEMES = {
 WHIRL_T = 3.5
 WHIRL_DTS = {"spacetime-vi": 1e-4, "spacetime-vi-midpoint": 4e-4, "diffrax-tsit5": 1e-4}
 #: the collapsible variant: a soft hose whose section narrows as it stretches and
-#: flattens as it bends, below its flutter speed
-SECTION = (("nu", 0.3), ("chi", 0.5), ("EA", 3e2), ("GA", 3e2), ("rhoI", 1e-3),
-           ("amplitude", 0.1), ("u", 3.0))
+#: flattens as it bends (collapsible-tube's flow, beta = 0.5, u = 2), 8 nodes.  With
+#: EA = 3e2 at 16 nodes, or EA = 1e2 (collapsible-tube's) with gravity, the hose
+#: diverges by t ~ 0.15-0.4 under every scheme (measured): an instability of the
+#: narrowing section, not a numerical one
+SECTION = (("nu", 0.3), ("chi", 0.5), ("EA", 1e3), ("GA", 1e3), ("rhoI", 1e-3),
+           ("beta", 0.5), ("u", 2.0), ("amplitude", 0.05))
+SECTION_NODES = 8
 SECTION_SCHEMES = ("spacetime-vi", "diffrax-tsit5", "diffrax-dopri5")
 #: the in-plane cross-check: the planar cantilever and the 3-D model at the same
 #: nodes and parameters (the cases' verification stiffness, no gravity)
@@ -246,8 +250,8 @@ def spatial_cells(quick: bool = False, schemes: tuple[str, ...] = SCHEMES) -> li
         if s in schemes:
             cells.append(Cell("garden-hose-3d", s, dt=dt, steps=int(round(WHIRL_T / dt)),
                               frames=401, study="whirl"))
-    cells += [Cell("garden-hose-3d", s, dt=1e-4, steps=5000, params=SECTION, study="section")
-              for s in SECTION_SCHEMES if s in schemes]
+    cells += [Cell("garden-hose-3d", s, nodes=SECTION_NODES, dt=1e-4, steps=5000,
+                   params=SECTION, study="section") for s in SECTION_SCHEMES if s in schemes]
     planar = IN_PLANE + (("gravity", 0.0), ("motion", "planar"))
     cells.append(Cell("garden-hose-3d", "spacetime-vi", nodes=IN_PLANE_NODES, dt=1e-5,
                       steps=2000, params=planar, study="in-plane"))
