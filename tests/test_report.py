@@ -519,9 +519,19 @@ def test_equal_accuracy_summary_without_baselines():
     assert _report.equal_accuracy_summary(rows) == "No diffrax scheme ran here: no ratio."
 
 
-def _spatial_store(path):
-    from tests.test_plotting import whirl_df
+def _whirl_history(nodes=4, frames=60):
+    """A tip orbit growing to a limit cycle, as ``case_r{k}_{x,y,z}`` columns."""
+    t = np.linspace(0.0, 4.0, frames)
+    amp = 0.02 * np.exp(t) / (1 + 0.02 * np.exp(t))
+    hist = {"t": t}
+    for j in range(nodes):
+        s = j / (nodes - 1)
+        hist.update({f"case_r{j}_x": s + 0 * t, f"case_r{j}_y": amp * s**2 * np.cos(15 * t),
+                     f"case_r{j}_z": amp * s**2 * np.sin(15 * t)})
+    return pd.DataFrame(hist)
 
+
+def _spatial_store(path):
     store = ResultStore(path)
     t = np.linspace(0.0, 2.5, 20)
     for scheme, drift in (("spacetime-vi", 1e-14), ("diffrax-tsit5", 1e-10)):
@@ -540,8 +550,7 @@ def _spatial_store(path):
              study="spatial", case="fluid-ring", scheme=scheme, nodes=12, dt=2.5e-4,
              steps=10000, status="ok", energy_error=1e-5, fluid_momentum_error=1e-13,
              rotation_drift=drift)
-        hist = whirl_df()
-        hist = hist[hist.scheme == scheme].drop(columns="scheme")
+        hist = _whirl_history()
         hist["energy_balance_error"] = 1e-6 * hist["t"]
         _add(store, hist, study="whirl", case="garden-hose-3d", scheme=scheme, nodes=16,
              dt=1e-4, steps=40000, status="ok", wall_time_s=8.0, case_u=7.581,
