@@ -178,12 +178,7 @@ class _Hose(AbstractCase):
         return _SPECTRA[key]
 
     def stability(self, count: int = 3) -> dict:
-        fs = self.spectrum
-        u_c, w_c, kind = fs.critical()
-        lead = fs.leading(self.params["u"])
-        return {"u_critical": u_c, "omega_critical": w_c, "kind": kind,
-                "frequencies": fs.frequencies(self.params["u"], count),
-                "growth_rate": float(lead.real), "u": self.params["u"]}
+        return self.spectrum.summary(self.params["u"], count)
 
     def history(self, traj: Trajectory):
         """The centreline per frame: ``case_r{k}_{x,y,z}`` for every node (for the 3-D picture)."""

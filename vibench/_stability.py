@@ -226,6 +226,13 @@ class FlowSpectrum:
         slow = ev[np.argsort(np.abs(ev))[: 2 * modes]]
         return complex(slow[np.argmax(slow.real)])
 
+    def summary(self, u: float, count: int = 3) -> dict:
+        """What ``vibench stability`` prints: critical speed, kind, frequencies, growth at u."""
+        u_c, w_c, kind = self.critical()
+        return {"u_critical": u_c, "omega_critical": w_c, "kind": kind,
+                "frequencies": self.frequencies(u, count),
+                "growth_rate": float(self.leading(u).real), "u": u}
+
     def frequencies(self, u: float, count: int = 3) -> list[float]:
         ev = self.eigenvalues(u)
         tol = GROWTH_TOL * np.max(np.abs(ev))

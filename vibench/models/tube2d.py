@@ -76,6 +76,12 @@ OUTLETS = ("free", "pinned", "clamped")
 _FIXED = {"clamped": (0, 1, 2), "pinned": (1, 2), "free": ()}
 
 
+def flow_coefficients(prm):
+    """``(rho, rho U, rho U^2) = (beta, sqrt(beta) u, u^2)``: finite at ``beta = 0``."""
+    beta, u = prm["beta"], prm["u"]
+    return beta, jnp.sqrt(beta) * u, u**2
+
+
 class PlanarTube(AbstractModel):
     kind: ClassVar[str] = "lagrangian"
     free: ClassVar[bool] = False
@@ -177,8 +183,7 @@ class PlanarTube(AbstractModel):
         return big_q, 0.5 * (rate[1:] + rate[:-1]), rate[-1]
 
     def _coefficients(self, prm):
-        beta, u = prm["beta"], prm["u"]
-        return beta, jnp.sqrt(beta) * u, u**2  # rho, rho U, rho U^2
+        return flow_coefficients(prm)
 
     def lagrangian(self, q, v, prm):
         g, gdot = self.rod(q), self.rod_rate(v)

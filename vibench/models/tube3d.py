@@ -62,6 +62,7 @@ import numpy as np
 
 from vibench import _lie
 from vibench._interfaces import AbstractModel
+from vibench.models.tube2d import flow_coefficients
 
 ENDS = ("free-free", "clamped-free", "ring")
 E1 = np.array([1.0, 0.0, 0.0])
@@ -191,9 +192,6 @@ class SpatialTube(AbstractModel):
         rod = jnp.concatenate([rot, jnp.abs(g[:, 4:])], axis=1).reshape(-1)
         return jnp.concatenate([rod, jnp.abs(lab)])
 
-    def tangent_zeros(self):
-        return jnp.zeros(self.n_dof)
-
     # --- configuration --------------------------------------------------------
     def nodes_of(self, q):
         """All nodes' quaternions (N, 4) and positions (N, 3); the clamped node fixed."""
@@ -277,8 +275,7 @@ class SpatialTube(AbstractModel):
         return jnp.concatenate([w, jnp.zeros(self.n_labels)])
 
     def _coefficients(self, prm):
-        beta, u = prm["beta"], prm["u"]
-        return beta, jnp.sqrt(beta) * u, u**2  # rho, rho U, rho U^2
+        return flow_coefficients(prm)
 
     def lagrangian(self, q, v, prm):
         quat, r = self.nodes_of(q)
