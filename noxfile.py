@@ -10,25 +10,33 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 nox.options.sessions = ["tests"]
 nox.options.reuse_existing_virtualenvs = True
 
-# float64 everywhere; a persistent compilation cache so reruns skip XLA compiles
+# float64 everywhere; vibench keeps its persistent compilation cache here for every
+# session (it defaults to ~/.cache/vibench/jax when run outside nox)
 ENV = {
     "JAX_ENABLE_X64": "1",
-    "JAX_COMPILATION_CACHE_DIR": os.path.join(os.path.dirname(__file__), ".jax_cache"),
-    "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
+    "JAX_COMPILATION_CACHE_DIR": os.path.join(HERE, ".jax_cache"),
     "MPLBACKEND": "Agg",
 }
-
 
 #: the test suite on two worker processes (pytest-xdist); a case's conformance tests
 #: share a worker (``--dist loadgroup``), so its compiled code is built once there
 WORKERS = ["-n", "2", "--dist", "loadgroup"]
+#: the quick grid's committed store: CI's regression gate on conservation and accuracy
+BASELINE = os.path.join("reports", "baseline")
 
 
 @nox.session
 def tests(session):
-    """The test suite, conformance run over every registered scheme and case included."""
+    """The test suite (the conformance run over every registered scheme and case included),
+    then the regression gate: the quick grid against the committed baseline store."""
     session.install("-e", ".[test]")
     session.run("pytest", *WORKERS, *session.posargs, env=ENV)
+    if session.posargs:  # a chosen subset of the tests: no gate
+        return
+    fresh = os.path.join(session.create_tmp(), "quick")
+    session.run("vibench", "bench", "--quick", "--jobs", "2", "--no-report", "--out", fresh,
+                env=ENV)
+    session.run("vibench", "compare", BASELINE, fresh, env=ENV)
 
 
 #: ``nox -s bench -- --compare`` fails when a benchmark's best time (the least
@@ -38,15 +46,15 @@ COMPARE_FAIL = "min:25%"
 
 @nox.session
 def bench(session):
-    """The default benchmark (table, provenance, report under reports/bench/), then the
-    speed benchmarks, saved under reports/benchmarks/.  ``-- --compare``: compare them
-    with the previous stored run and fail on a regression beyond ``COMPARE_FAIL``; other
-    arguments go to ``vibench bench``."""
+    """The default benchmark on two workers (table, provenance, report under reports/bench/),
+    then the speed benchmarks, saved under reports/benchmarks/.  ``-- --compare``: compare
+    them with the previous stored run and fail on a regression beyond ``COMPARE_FAIL``;
+    other arguments go to ``vibench bench``."""
     compare = "--compare" in session.posargs
     args = [a for a in session.posargs if a != "--compare"]
     # the peer code (pyelastica) is an optional plug-in: installed for the bench only
     session.install("-e", ".[test,peer]")
-    session.run("vibench", "bench", *args, env=ENV)
+    session.run("vibench", "bench", "--jobs", "2", *args, env=ENV)
     speed = ["pytest", "tests/benchmarks", "-m", "speed", "-p", "no:cacheprovider",
              "--benchmark-storage=file://reports/benchmarks", "--benchmark-autosave",
              "--benchmark-json=reports/benchmarks/latest.json", "--benchmark-columns=min,mean,max"]
@@ -56,6 +64,14 @@ def bench(session):
     elif compare:
         session.log("no stored benchmark run to compare with: this run becomes the first")
     session.run(*speed, env=ENV)
+
+
+@nox.session
+def baseline(session):
+    """Rewrite the regression gate's baseline store (the quick grid) after an intended change."""
+    session.install("-e", ".")
+    session.run("vibench", "bench", "--quick", "--jobs", "2", "--no-report", "--out", BASELINE,
+                env=ENV)
 
 
 @nox.session

@@ -157,8 +157,10 @@ class _Hose(AbstractCase):
         quat, r = m.straight()
         z = np.zeros((self.nodes, 3))
         q, v = m.state(quat, r, z, z, self.model_params())
+        from vibench._compiled import jitted
+
         prm = {k: np.float64(x) for k, x in self.model_params().items()}
-        return float(m.energy(q, v, prm))
+        return float(jitted(m, "energy")(q, v, prm))
 
     @functools.cached_property
     def spectrum(self):

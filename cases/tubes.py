@@ -83,8 +83,10 @@ class _TubeCase(AbstractCase):
         """Energy of the straight tube at rest with its steady flow (the base state)."""
         m = self.model
         q, v = m.state(m.straight(), np.zeros((self.nodes, 3)), self.model_params())
+        from vibench._compiled import jitted
+
         prm = {k: np.float64(x) for k, x in self.model_params().items()}
-        return float(m.energy(q, v, prm))
+        return float(jitted(m, "energy")(q, v, prm))
 
     @functools.cached_property
     def spectrum(self):

@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import vibench._jax  # noqa: F401, I001  (before diffrax: equinox reads EQX_ON_ERROR on import)
 from vibench import Trajectory
 from vibench._compiled import compiled, timed
 from vibench._interfaces import AbstractCase, AbstractScheme
@@ -26,6 +27,7 @@ MAX_STEPS = 2**31 - 1  # unbounded: ForwardMode runs a plain while_loop
 
 
 class DiffraxScheme(AbstractScheme):
+    family: ClassVar[str] = "runge-kutta"
     symplectic: ClassVar[bool] = False
     adaptive: ClassVar[bool] = True
     model_kinds: ClassVar[frozenset[str]] = frozenset({"lagrangian"})
@@ -40,7 +42,8 @@ class DiffraxScheme(AbstractScheme):
     def make_solver(self, adaptive: bool) -> diffrax.AbstractSolver:
         raise NotImplementedError
 
-    def solve(self, case: AbstractCase, dt, steps, frames=201, rtol=None, atol=None, repeats=1):
+    def solve(self, case: AbstractCase, dt, steps, frames=201, rtol=None, atol=None, repeats=1,
+              max_steps=None):
         model = case.model
         adaptive = rtol is not None or atol is not None
         prm = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in case.model_params().items()}
@@ -53,26 +56,27 @@ class DiffraxScheme(AbstractScheme):
             return model.q_rate(q, v), model.acceleration(q, v, prm), power
 
         term = diffrax.ODETerm(field)
-        if adaptive:
-            controller = diffrax.PIDController(rtol=rtol or 0.0, atol=atol or 0.0)
-        else:
-            controller = diffrax.ConstantStepSize()
+        cap = MAX_STEPS if max_steps is None or not adaptive else int(max_steps)
 
-        def run(prm, q0, v0, dt, steps):
+        def run(prm, q0, v0, dt, steps, tols):
+            # the tolerances are traced: a ladder of them shares one executable
+            controller = (diffrax.PIDController(rtol=tols[0], atol=tols[1]) if adaptive
+                          else diffrax.ConstantStepSize())
             t1 = dt * steps.astype(dt.dtype)
             ts = jnp.linspace(0.0, t1, frames)
             sol = diffrax.diffeqsolve(
                 term, solver, t0=0.0, t1=t1, dt0=dt, y0=(q0, v0, jnp.zeros(())), args=prm,
                 saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
-                max_steps=MAX_STEPS, adjoint=diffrax.ForwardMode(), throw=False,
+                max_steps=cap, adjoint=diffrax.ForwardMode(), throw=False,
             )
             qs, vs, ws = sol.ys
             ps = jax.vmap(model.momentum, in_axes=(0, 0, None))(qs, vs, prm)
             return sol.ts, qs, ps, ws, sol.result._value, sol.stats["num_steps"], sol.stats.get(
                 "num_rejected_steps", jnp.asarray(0))
 
-        args = (prm, q0, v0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps))
-        key = (type(self).__name__, model.static_key(), frames, adaptive, rtol, atol)
+        tols = jnp.asarray([rtol or 0.0, atol or 0.0], jnp.float64)
+        args = (prm, q0, v0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps), tols)
+        key = (type(self).__name__, model.static_key(), frames, adaptive, cap)
         exe, compile_s = compiled(key, lambda: run, args)
         (ts, qs, ps, ws, result, nsteps, nrej), wall = timed(exe, args, repeats)
         qs, ps = np.asarray(qs), np.asarray(ps)

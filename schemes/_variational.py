@@ -40,6 +40,7 @@ ROUNDOFF = 8.0 * np.finfo(float).eps
 
 
 class VariationalScheme(AbstractScheme):
+    family: ClassVar[str] = "variational"
     symplectic: ClassVar[bool] = True
     implicit: ClassVar[bool] = True
     model_kinds: ClassVar[frozenset[str]] = frozenset({"lagrangian"})
@@ -155,7 +156,8 @@ class VariationalScheme(AbstractScheme):
 
         return step, start
 
-    def solve(self, case: AbstractCase, dt, steps, frames=201, rtol=None, atol=None, repeats=1):
+    def solve(self, case: AbstractCase, dt, steps, frames=201, rtol=None, atol=None, repeats=1,
+              max_steps=None):
         model = case.model
         prm = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in case.model_params().items()}
         q0, v0 = (jnp.asarray(a, dtype=jnp.float64) for a in case.initial_state())

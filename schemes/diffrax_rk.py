@@ -10,8 +10,12 @@ from typing import ClassVar, final
 
 import diffrax
 import optimistix
+from vibench.schemes._diffrax_base import DiffraxScheme
 
-from schemes._diffrax_base import DiffraxScheme
+import vibench._jax  # noqa: F401, I001  (before diffrax: equinox reads EQX_ON_ERROR on import)
+
+#: unknowns up to which a dense implicit stage is cheap enough for any bench cell
+DENSE_CHEAP = 12
 
 
 @final
@@ -30,6 +34,8 @@ class DiffraxHeun(DiffraxScheme):
 class DiffraxTsit5(DiffraxScheme):
     name: ClassVar[str] = "diffrax-tsit5"
     description: ClassVar[str] = "diffrax Tsitouras 5(4) explicit RK, fixed or adaptive"
+    #: diffrax's recommended explicit solver for non-stiff problems
+    representative: ClassVar[bool] = True
     temporal_order: ClassVar[int] = 5
     stages: ClassVar[int] = 6
 
@@ -54,6 +60,12 @@ class DiffraxDopri8(DiffraxScheme):
     description: ClassVar[str] = "diffrax Dormand-Prince 8(7) explicit RK, fixed or adaptive"
     temporal_order: ClassVar[int] = 8
     stages: ClassVar[int] = 12
+    known_deviations: ClassVar[dict[str, str]] = {
+        "temporal_order": "above round-off the observed slope on the rod is 9-10: the error is "
+                          "pre-asymptotic (superconvergent on the nearly linear stiff modes) and "
+                          "the 8th-order regime lies below double precision; only the lower "
+                          "bound (the declared order) is asserted",
+    }
 
     def make_solver(self, adaptive):
         return diffrax.Dopri8()
@@ -68,6 +80,14 @@ class DiffraxKvaerno5(DiffraxScheme):
     temporal_order: ClassVar[int] = 5
     implicit: ClassVar[bool] = True
     stages: ClassVar[int] = 7
+    #: its Newton solves are dense (O(n^3) in the unknowns) inside five implicit
+    #: stages: ~15 ms per step on the 32-node rod, ~25 ms and ~20 s to compile on
+    #: the constrained tube; the bench runs it up to these budgets
+    node_budget: ClassVar[int] = 32
+
+    def step_budget(self, case):
+        # a handful of unknowns (the seed's stretching tube) costs next to nothing
+        return None if case.model.n_dof <= DENSE_CHEAP else 500
 
     def supports(self, case):
         # its Newton Jacobian differentiates the Euler-Poincare right-hand side once

@@ -280,6 +280,7 @@ def _warm_up(case: AbstractCase) -> float:
 @final
 class PyElasticaVerlet(AbstractScheme):
     name: ClassVar[str] = "pyelastica-verlet"
+    family: ClassVar[str] = "peer"
     description: ClassVar[str] = (
         "peer code: PyElastica's own Cosserat rod stepped by its position Verlet (optional)"
     )
@@ -293,7 +294,8 @@ class PyElasticaVerlet(AbstractScheme):
     def supports(self, case: AbstractCase) -> bool:
         return case.name == CASE and case.model.kind in self.model_kinds and available()
 
-    def solve(self, case, dt, steps, frames=201, rtol=None, atol=None, repeats=1):
+    def solve(self, case, dt, steps, frames=201, rtol=None, atol=None, repeats=1,
+              max_steps=None):
         import jax.numpy as jnp
 
         steps, frames = int(steps), max(2, int(frames))

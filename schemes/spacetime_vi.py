@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from typing import ClassVar, final
 
-from schemes._variational import VariationalScheme
+from vibench.schemes._variational import VariationalScheme
 
 
 @final
@@ -36,6 +36,7 @@ class SpacetimeVI(VariationalScheme):
     description: ClassVar[str] = (
         "space-time Lie-group variational integrator, trapezoidal in time (2nd order, symplectic)"
     )
+    representative: ClassVar[bool] = True
     temporal_order: ClassVar[int] = 2
     conserves: ClassVar[frozenset[str]] = frozenset(
         {"linear_momentum", "angular_momentum", "fluid_momentum", "energy_bounded"}

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from typing import ClassVar, final
 
-from schemes._variational import VariationalScheme
+from vibench.schemes._variational import VariationalScheme
 
 
 @final

@@ -20,7 +20,8 @@ def test_list_json_names_every_plugin_with_a_description(capsys):
     assert main(["list", "--json"]) == 0
     listing = json.loads(capsys.readouterr().out)
     assert len(listing["schemes"]) >= 7 and {"stretch3", "free-rod-2d"} <= set(listing["cases"])
-    assert all(isinstance(d, str) and d for d in listing["schemes"].values())
+    assert {"long", "convergence", "dt-limit", "critical-speed"} <= set(listing["studies"])
+    assert all(isinstance(d, str) and d for kind in listing.values() for d in kind.values())
 
 
 def test_run_json_has_the_contract_keys_and_nulls_what_does_not_apply(capsys):
@@ -29,6 +30,7 @@ def test_run_json_has_the_contract_keys_and_nulls_what_does_not_apply(capsys):
     row = json.loads(capsys.readouterr().out)
     assert code == 0 and KEYS <= set(row)
     assert row["status"] == "ok" and row["momentum_error"] is None
+    assert row["code_version"] and row["provenance"]["x64"] is True
     assert row["volume_error"] is None and row["case_x_star"] < 0
 
 
@@ -74,8 +76,10 @@ def test_report_on_a_directory_without_results_is_bad_input(tmp_path, capsys):
     assert "no stored results" in capsys.readouterr().err
 
 
-def _cells(out):
-    return {p.name: p.read_bytes() for p in (out / "cells").glob("*.json")}
+def _rows(out):
+    path = out / "results.jsonl"
+    lines = path.read_text().splitlines() if path.is_file() else []
+    return {json.loads(x)["cell_id"]: x for x in lines if x.strip()}
 
 
 def test_interrupted_bench_resumes_without_recomputing_or_losing_cells(tmp_path):
@@ -84,28 +88,28 @@ def test_interrupted_bench_resumes_without_recomputing_or_losing_cells(tmp_path)
     # a child of a background job inherits an ignored SIGINT: the child turns Ctrl-C
     # back into KeyboardInterrupt before it runs the command line
     start = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler);"
-             f" sys.argv = ['vibench', 'bench', '--quick', '--case', 'stretch3', '--out',"
-             f" {str(out)!r}];"
+             f" sys.argv = ['vibench', 'bench', '--quick', '--case', 'stretch3', '--scheme',"
+             f" 'spacetime-vi', '--scheme', 'symplectic-euler', '--scheme', 'diffrax-tsit5',"
+             f" '--out', {str(out)!r}];"
              " runpy.run_module('vibench', run_name='__main__')")
     cmd = [sys.executable, "-c", start]
     log = open(tmp_path / "first.log", "w")
     proc = subprocess.Popen(cmd, env=env, stderr=log, stdout=subprocess.DEVNULL)
     deadline = time.monotonic() + 600
-    while len(list((out / "cells").glob("*.json"))) < 3:  # a few stored cells, then Ctrl-C
+    while len(_rows(out)) < 3:  # a few stored cells, then Ctrl-C
         assert proc.poll() is None and time.monotonic() < deadline
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     proc.wait(timeout=120)
     log.close()
     assert proc.returncode == 130
-    before = _cells(out)
+    before = _rows(out)
     assert len(before) >= 3
-    time.sleep(0.01)
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1200)
     assert done.returncode == 0, done.stderr[-2000:]
     assert f"{len(before)} stored" in done.stderr
-    after = _cells(out)
-    assert all(after[name] == data for name, data in before.items())  # none recomputed or lost
+    after = _rows(out)
+    assert all(after[cid] == line for cid, line in before.items())  # none recomputed or lost
     assert len(after) > len(before)
     assert (out / "report.md").is_file() and (out / "report.html").is_file()
     assert (out / "results.csv").is_file() and (out / "provenance.json").is_file()

@@ -7,9 +7,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from vibench.cases.free_rod_2d import FreeRod2D
+from vibench.cases.stretch3 import Stretch3
 
-from cases.free_rod_2d import FreeRod2D
-from cases.stretch3 import Stretch3
 from vibench import AbstractModel
 from vibench._stability import equilibrium, linearization
 from vibench.models import PlanarRod
@@ -61,7 +61,9 @@ def test_rod_small_deflection_frequency_approaches_euler_bernoulli():
     q, _ = case.initial_state()
     a = linearization(case.model, q, case.model_params())
     omegas = np.sort(np.abs(np.linalg.eigvals(a).imag))
-    omegas = omegas[omegas > 1e-3]
+    # the three rigid motions are double zero eigenvalues: round-off of order eps |A|
+    # splits them by about sqrt(eps |A|) (here |A| ~ 1e12: 1e-2 to 1), far below 22
+    omegas = omegas[omegas > 2.0]
     assert omegas[0] == pytest.approx(22.373, rel=2e-3)
 
 

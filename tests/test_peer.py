@@ -12,7 +12,8 @@ import pytest
 
 pytest.importorskip("elastica")
 
-from schemes import pyelastica_verlet as pv  # noqa: E402
+from vibench.schemes import pyelastica_verlet as pv  # noqa: E402
+
 from vibench import _registry  # noqa: E402
 from vibench._runner import Cell, make_case, run_cell  # noqa: E402
 

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from vibench import AbstractCase, AbstractScheme, BadInput, _registry
+from vibench import AbstractCase, AbstractScheme, AbstractStudy, BadInput, _registry
 
 SCHEMES = {"spacetime-vi", "symplectic-euler", "diffrax-heun", "diffrax-tsit5",
            "diffrax-dopri5", "diffrax-dopri8", "diffrax-kvaerno5"}
@@ -14,6 +14,8 @@ SCHEMES = {"spacetime-vi", "symplectic-euler", "diffrax-heun", "diffrax-tsit5",
 def test_all_plugins_are_registered():
     assert SCHEMES <= set(_registry.names("scheme"))
     assert {"stretch3", "free-rod-2d"} <= set(_registry.names("case"))
+    assert {"long", "convergence", "scaling", "long-time", "critical-speed"} <= set(
+        _registry.names("study"))
 
 
 def test_classes_match_their_registered_names():
@@ -21,6 +23,9 @@ def test_classes_match_their_registered_names():
         assert issubclass(cls, AbstractScheme) and cls.name == name and cls.description
     for name, cls in _registry.available("case").items():
         assert issubclass(cls, AbstractCase) and cls.name == name and cls.description
+    for name, cls in _registry.available("study").items():
+        assert issubclass(cls, AbstractStudy) and cls.name == name and cls.description
+        assert cls.title and cls.question.endswith("?")
 
 
 def test_unknown_name_lists_the_known_ones():
@@ -32,7 +37,8 @@ def test_unknown_name_lists_the_known_ones():
 
 def test_import_is_light_and_listing_imports_no_plugin():
     code = ("import sys, vibench; from vibench import _registry; _registry.names('scheme');"
-            "bad = [m for m in ('jax', 'matplotlib', 'diffrax', 'schemes.spacetime_vi')"
+            "bad = [m for m in ('jax', 'matplotlib', 'diffrax', 'vibench.schemes.spacetime_vi',"
+            " 'vibench.studies.long')"
             " if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr

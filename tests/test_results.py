@@ -7,7 +7,6 @@ import pandas as pd
 import pytest
 
 from vibench._results import (
-    PROVENANCE_PACKAGES,
     ResultStore,
     atomic_write_bytes,
     atomic_write_text,
@@ -89,10 +88,9 @@ def test_atomic_write_failure_keeps_old_file_and_cleans_up(tmp_path, monkeypatch
 # --- store -------------------------------------------------------------------------------
 
 
-def test_store_creates_layout(tmp_path):
+def test_store_creates_its_directory_and_nothing_else(tmp_path):
     ResultStore(tmp_path / "out")
-    assert (tmp_path / "out" / "cells").is_dir()
-    assert (tmp_path / "out" / "histories").is_dir()
+    assert (tmp_path / "out").is_dir() and not list((tmp_path / "out").iterdir())
 
 
 def test_add_has_table_round_trip_with_nan_inf_none(tmp_path):
@@ -102,7 +100,7 @@ def test_add_has_table_round_trip_with_nan_inf_none(tmp_path):
     assert not store.has("c1")
     store.add(row)
     assert store.has("c1")
-    stored = store.rows()[0]
+    stored = ResultStore(tmp_path).rows()[0]  # read back from the file
     assert math.isnan(stored["energy_error"]) and stored["momentum_error"] is None
     assert stored["volume_error"] == math.inf and stored["energy_drift"] == -math.inf
     table = store.table()
@@ -113,11 +111,31 @@ def test_add_has_table_round_trip_with_nan_inf_none(tmp_path):
     assert np.isnan(table.loc[0, "wall_time_s"])  # absent core column present as NaN
 
 
-def test_cell_files_are_strict_json(tmp_path):
+def test_rows_are_strict_json_lines_appended(tmp_path):
     store = ResultStore(tmp_path)
     store.add(_row("c1", energy_error=math.nan))
-    text = (tmp_path / "cells" / "c1.json").read_text()
-    json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON token {c}"))
+    store.add(_row("c2"))
+    lines = (tmp_path / "results.jsonl").read_text().splitlines()
+    assert len(lines) == 2
+    for line in lines:
+        json.loads(line, parse_constant=lambda c: pytest.fail(f"non-standard JSON token {c}"))
+
+
+def test_adding_writes_no_view(tmp_path):
+    store = ResultStore(tmp_path)
+    store.add(_row("c1"))
+    assert not (tmp_path / "results.csv").exists()  # views are derived once per sweep
+
+
+def test_code_version_check_and_a_later_row_supersedes(tmp_path):
+    store = ResultStore(tmp_path)
+    store.add(_row("c1", code_version="aaaa", energy_error=1.0))
+    assert store.has("c1", "aaaa") and not store.has("c1", "bbbb")
+    store.add(_row("c1", code_version="bbbb", energy_error=2.0))
+    again = ResultStore(tmp_path)
+    assert len(again) == 1 and again.get("c1")["energy_error"] == 2.0
+    again.compact()
+    assert len((tmp_path / "results.jsonl").read_text().splitlines()) == 1
 
 
 def test_add_requires_cell_id(tmp_path):
@@ -140,11 +158,12 @@ def test_history_round_trip(tmp_path):
 
 def test_results_csv_column_order(tmp_path):
     store = ResultStore(tmp_path)
-    store.add(_row("c1", case_zeta=1.0, case_alpha=2.0))
+    store.add(_row("c1", case_zeta=1.0, case_alpha=2.0, provenance={"git": {}}))
     store.add(_row("c2", case_beta=3.0))
+    store.write_csv()
     header = (tmp_path / "results.csv").read_text().splitlines()[0].split(",")
-    assert header == list(COLUMNS) + ["case_alpha", "case_beta", "case_zeta"]
-    assert list(store.table().columns) == header
+    schema = [c for c in COLUMNS if c != "provenance"]
+    assert header == schema + ["case_alpha", "case_beta", "case_zeta"]
     assert len(pd.read_csv(tmp_path / "results.csv")) == 2
 
 
@@ -153,21 +172,49 @@ def test_empty_store_table_has_schema_columns(tmp_path):
     assert table.empty and list(table.columns) == list(COLUMNS)
 
 
-@pytest.mark.parametrize("content", ['{"cell_id": "bad", "status": "o', "", "[1, 2]"])
-def test_corrupt_cell_is_ignored_with_warning(tmp_path, content):
+@pytest.mark.parametrize("content", ['{"cell_id": "bad", "status": "o', "[1, 2]", '{"x": 1}',
+                                     "\xff\xfe"])
+def test_a_line_that_is_not_a_row_is_reported_set_aside_and_recomputed(tmp_path, content):
     store = ResultStore(tmp_path)
     store.add(_row("good"))
-    (tmp_path / "cells" / "bad.json").write_text(content)
-    with pytest.warns(UserWarning, match="bad.json"):
-        table = store.table()
-    assert list(table["cell_id"]) == ["good"]
+    with open(tmp_path / "results.jsonl", "a", encoding="utf-8", errors="surrogateescape") as fh:
+        fh.write(content)  # a torn last line: no newline
+    fresh = ResultStore(tmp_path)
+    with pytest.warns(UserWarning, match="results.jsonl:2"):
+        table = fresh.table()
+    assert list(table["cell_id"]) == ["good"] and not fresh.has("bad")  # so it is recomputed
+    fresh.add(_row("next"))  # appended on a line of its own, after the torn one
     with pytest.warns(UserWarning):
-        assert not store.has("bad")  # treated as absent, so the sweep recomputes it
+        assert {r["cell_id"] for r in ResultStore(tmp_path).rows()} == {"good", "next"}
+    with pytest.warns(UserWarning):
+        again = ResultStore(tmp_path)
+        again.compact()
+    assert sorted(r["cell_id"] for r in ResultStore(tmp_path).rows()) == ["good", "next"]
+    assert (tmp_path / "rejected.jsonl").read_text(encoding="utf-8", errors="replace").strip()
+
+
+def test_temporary_files_are_never_rows(tmp_path):
+    store = ResultStore(tmp_path)
+    store.add(_row("c1"))
+    (tmp_path / ".tmpabc.jsonl").write_text(json.dumps(_row("ghost")) + "\n")
+    (tmp_path / "histories").mkdir(exist_ok=True)
+    (tmp_path / "histories" / ".tmpx.csv").write_text("t\n0\n")
+    assert [r["cell_id"] for r in ResultStore(tmp_path).rows()] == ["c1"]
+
+
+def test_compact_retires_rows_outside_the_grid_without_losing_them(tmp_path):
+    store = ResultStore(tmp_path)
+    for cid in ("a", "b", "c"):
+        store.add(_row(cid))
+    assert store.compact(keep={"a", "c"}) == 1
+    assert sorted(r["cell_id"] for r in ResultStore(tmp_path).rows()) == ["a", "c"]
+    retired = [json.loads(x) for x in (tmp_path / "retired.jsonl").read_text().splitlines()]
+    assert [r["cell_id"] for r in retired] == ["b"]
 
 
 def test_corrupt_history_is_ignored_with_warning(tmp_path):
     store = ResultStore(tmp_path)
-    store.add(_row("c1"))
+    store.add(_row("c1"), pd.DataFrame({"t": [0.0]}))
     (tmp_path / "histories" / "c1.csv").write_text("")
     with pytest.warns(UserWarning, match="history"):
         assert store.history("c1") is None
@@ -176,17 +223,26 @@ def test_corrupt_history_is_ignored_with_warning(tmp_path):
 # --- provenance --------------------------------------------------------------------------
 
 
-def test_provenance_keys_and_round_trip(tmp_path):
+def test_provenance_summarizes_the_rows_commits_and_environments(tmp_path):
     store = ResultStore(tmp_path)
     assert store.read_provenance() == {}
-    prov = store.write_provenance({"grid": "quick", "repeats": 3})
-    for key in ("time", "python", "platform", "machine", "processor", "cpu_count",
-                "packages", "git"):
-        assert key in prov
-    assert set(prov["packages"]) == set(PROVENANCE_PACKAGES)
-    assert prov["packages"]["numpy"] == np.__version__
-    assert set(prov["git"]) == {"commit", "dirty"}
-    assert prov["time"].endswith("+00:00")
-    assert prov["grid"] == "quick" and prov["repeats"] == 3
-    assert store.read_provenance() == prov
+    env = {"git": {"commit": "abc", "dirty": False}, "packages": {"jax": "1"},
+           "jax_backend": "cpu", "jax_device": "cpu", "x64": True, "python": "3.11",
+           "platform": "linux"}
+    store.add(_row("c1", provenance=env))
+    store.add(_row("c2", provenance=env | {"git": {"commit": "def", "dirty": True}}))
+    prov = store.write_provenance({"grid": "quick"})
+    assert prov["commits"] == {"abc": 1, "def (dirty)": 1} and prov["rows"] == 2
+    assert prov["environments"] == [{k: env[k] for k in ("packages", "jax_backend",
+                                                         "jax_device", "x64", "python",
+                                                         "platform")}]
+    assert prov["grid"] == "quick" and store.read_provenance() == prov
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".tmp")]
+
+
+def test_environment_names_every_library_and_the_backend():
+    from vibench._provenance import PACKAGES, environment
+
+    env = environment()
+    assert set(env["packages"]) == set(PACKAGES) and env["packages"]["numpy"] == np.__version__
+    assert env["x64"] is True and env["jax_backend"] and set(env["git"]) == {"commit", "dirty"}

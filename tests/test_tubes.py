@@ -8,8 +8,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from vibench.cases.tubes import CantileverFlutter, CollapsibleTube, SupportedPipe
 
-from cases.tubes import CantileverFlutter, CollapsibleTube, SupportedPipe
 from vibench import cli
 from vibench._references import cantilever_flutter
 from vibench._runner import Cell, run_cell
@@ -141,7 +141,7 @@ def test_cantilever_energy_balance_shrinks_at_the_scheme_order(scheme, order):
 
 @pytest.mark.parametrize("scheme", ["spacetime-vi", "diffrax-tsit5"])
 def test_growth_rate_has_the_right_sign_either_side_of_flutter(scheme):
-    from vibench._bench import TUBE
+    from vibench.studies._common import TUBE
 
     setup = dict(TUBE, beta=0.2)
     u_c = CantileverFlutter(8, **setup).spectrum.critical()[0]
@@ -152,3 +152,14 @@ def test_growth_rate_has_the_right_sign_either_side_of_flutter(scheme):
         measured, theory = row["case_growth_rate_measured"], row["case_growth_rate_theory"]
         assert np.sign(measured) == sign == np.sign(theory)
         assert abs(measured / theory - 1) < 1e-2
+
+
+def test_the_copied_references_equal_the_shared_file():
+    import pandas as pd
+
+    from vibench._references import SHARED
+
+    path = SHARED / "cantilever_flutter.csv"
+    if not path.is_file():
+        pytest.skip("no shared/reference folder next to this checkout")
+    pd.testing.assert_frame_equal(cantilever_flutter(), pd.read_csv(path))

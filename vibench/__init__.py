@@ -13,6 +13,7 @@ from vibench._interfaces import (
     Trajectory,
 )
 from vibench._schema import COLUMNS, HISTORY_COLUMNS
+from vibench._study import AbstractStudy, Plan
 
 __all__ = [
     "COLUMNS",
@@ -20,8 +21,10 @@ __all__ = [
     "AbstractCase",
     "AbstractModel",
     "AbstractScheme",
+    "AbstractStudy",
     "BadInput",
     "Parameter",
+    "Plan",
     "Trajectory",
 ]
 __version__ = "0.1.0"

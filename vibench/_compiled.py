@@ -62,3 +62,18 @@ def timed(exe: Callable, args: tuple, repeats: int = 1) -> tuple[Any, float]:
         out = jax.block_until_ready(exe(*args))
         best = min(best, time.perf_counter() - t0)
     return out, best
+
+
+_JITTED: dict[Hashable, Callable] = {}
+
+
+def jitted(model, method: str) -> Callable:
+    """``jax.jit`` of a model's method, one per model shape.
+
+    For the few model evaluations outside a scheme's loop (a base state's
+    energy): evaluated eagerly, each primitive would be compiled on its own.
+    """
+    key = (type(model).__name__, model.static_key(), method)
+    if key not in _JITTED:
+        _JITTED[key] = jax.jit(getattr(model, method))
+    return _JITTED[key]

@@ -415,13 +415,22 @@ class AbstractCase(abc.ABC):
 class AbstractScheme(abc.ABC):
     """A time integrator for the models it declares.
 
-    Capabilities are class variables: ``temporal_order``, ``symplectic``,
-    ``implicit``, ``conserves`` (subset of {'linear_momentum',
-    'angular_momentum', 'fluid_momentum', 'energy_bounded'}), ``model_kinds``.
+    Capabilities are class variables: ``family``, ``temporal_order``,
+    ``symplectic``, ``implicit``, ``adaptive``, ``conserves`` (subset of
+    {'linear_momentum', 'angular_momentum', 'fluid_momentum',
+    'energy_bounded'}), ``model_kinds``, ``peer``, and the cost budgets the
+    bench's studies respect (``step_budget(case)``, ``node_budget``).
     """
 
     name: ClassVar[str]
     description: ClassVar[str]
+    #: which family it belongs to ("variational", "runge-kutta", "peer", ...): the
+    #: report's verdicts compare the best of each family
+    family: ClassVar[str]
+    #: the family's first choice: studies that compare families rather than members
+    #: (the whirling hose, the changing section) take each family's representatives,
+    #: or every member of a family that declares none
+    representative: ClassVar[bool] = False
     temporal_order: ClassVar[int]
     symplectic: ClassVar[bool] = False
     implicit: ClassVar[bool] = False
@@ -432,6 +441,25 @@ class AbstractScheme(abc.ABC):
     #: reports its own invariants, ``Trajectory.invariants``), so the model's
     #: reference solution is not its solution and its order is measured apart
     peer: ClassVar[bool] = False
+    #: the most nodes a bench cell of this scheme runs (None: no cap)
+    node_budget: ClassVar[int | None] = None
+    #: known deviations from the conformance checks, by check name, with the reason
+    #: (``vibench.conformance``); the check then asserts what the reason allows
+    known_deviations: ClassVar[Mapping[str, str]] = {}
+
+    def step_budget(self, case: AbstractCase) -> int | None:
+        """The most steps a bench cell of this scheme runs on ``case`` (None: no cap).
+
+        An expensive scheme declares it; the studies respect it (a shorter run,
+        or the scheme left out of a cell that needs more).
+        """
+        return None
+
+    def within_budget(self, case: AbstractCase, steps: int | None = None) -> bool:
+        """Whether ``steps`` steps on ``case`` are within the declared budgets."""
+        budget = self.step_budget(case)
+        return ((budget is None or steps is None or steps <= budget)
+                and (self.node_budget is None or case.nodes <= self.node_budget))
 
     def supports(self, case: AbstractCase) -> bool:
         return case.model.kind in self.model_kinds
@@ -450,4 +478,7 @@ class AbstractScheme(abc.ABC):
         rtol: float | None = None,
         atol: float | None = None,
         repeats: int = 1,
-    ) -> Trajectory: ...
+        max_steps: int | None = None,
+    ) -> Trajectory:
+        """``steps`` steps of ``dt`` (or, adaptive, to ``dt * steps`` with ``rtol``/``atol``
+        and at most ``max_steps`` steps: beyond them the run is failed, not cut short)."""

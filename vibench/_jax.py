@@ -1,9 +1,57 @@
-"""JAX settings every compiled path relies on: float64 throughout.
+"""JAX settings every compiled path relies on: float64 throughout, a persistent cache.
 
 Imported (for its side effect) by every module that builds JAX arrays, so
 importing ``vibench`` itself stays free of JAX.
+
+The persistent compilation cache is vibench's own setting, so that a bench's
+workers, a second run and the tests share compiled executables however they
+are started: ``$JAX_COMPILATION_CACHE_DIR`` when set (JAX's own variable wins),
+else ``$VIBENCH_JAX_CACHE``, else ``$XDG_CACHE_HOME/vibench/jax`` (by default
+``~/.cache/vibench/jax``); ``VIBENCH_JAX_CACHE=off`` turns it off.  Every
+compile is cached (``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS`` overrides),
+and the cache is bounded to ``CACHE_BYTES`` (least recently used evicted).
+
+Equinox's run-time checks (``EQX_ON_ERROR``, read when equinox is first
+imported) default here to ``nan``: a failed check turns the output into NaN,
+which the baselines report as a failed or unstable run (they run with
+``throw=False`` and read ``sol.result`` anyway).  Its default, ``raise``, puts a
+host callback into every diffrax executable, and an executable with a host
+callback is never written to the persistent cache.
 """
 
-import jax
+import os
+from pathlib import Path
 
-jax.config.update("jax_enable_x64", True)
+os.environ.setdefault("EQX_ON_ERROR", "nan")
+
+import jax  # noqa: E402
+
+#: bound of the persistent cache; JAX evicts the least recently used entries beyond it
+CACHE_BYTES = 4 * 2**30
+
+
+def cache_dir() -> str | None:
+    """Where compiled executables are kept, or None when the cache is off."""
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return os.environ["JAX_COMPILATION_CACHE_DIR"]
+    own = os.environ.get("VIBENCH_JAX_CACHE")
+    if own is not None:
+        return None if own.lower() in ("", "0", "off", "none", "false") else own
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return str(Path(base) / "vibench" / "jax")
+
+
+def configure() -> None:
+    jax.config.update("jax_enable_x64", True)
+    where = cache_dir()
+    if where is None:
+        return
+    if jax.config.jax_compilation_cache_dir is None:
+        jax.config.update("jax_compilation_cache_dir", where)
+    if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in os.environ:
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    if jax.config.jax_compilation_cache_max_size == -1:
+        jax.config.update("jax_compilation_cache_max_size", CACHE_BYTES)
+
+
+configure()

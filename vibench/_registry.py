@@ -1,4 +1,4 @@
-"""Plug-in registry by entry points (groups ``vibench.schemes``, ``vibench.cases``).
+"""Plug-in registry by entry points (``vibench.schemes``, ``vibench.cases``, ``vibench.studies``).
 
 Names are listed from the entry-point metadata without importing anything;
 a plug-in module is imported only when it is first asked for.  A plug-in that
@@ -12,9 +12,10 @@ import warnings
 from importlib.metadata import entry_points
 
 from vibench._interfaces import AbstractCase, AbstractScheme, BadInput
+from vibench._study import AbstractStudy
 
-GROUPS = {"scheme": "vibench.schemes", "case": "vibench.cases"}
-_BASES = {"scheme": AbstractScheme, "case": AbstractCase}
+GROUPS = {"scheme": "vibench.schemes", "case": "vibench.cases", "study": "vibench.studies"}
+_BASES = {"scheme": AbstractScheme, "case": AbstractCase, "study": AbstractStudy}
 
 
 @functools.cache
@@ -23,15 +24,16 @@ def _entry_points(kind: str) -> dict:
 
 
 def names(kind: str) -> list[str]:
-    """Registered names of a kind ('scheme' or 'case'), without importing them."""
+    """Registered names of a kind ('scheme', 'case' or 'study'), without importing them."""
     return sorted(_entry_points(kind))
 
 
 @functools.cache
 def _load(kind: str, name: str):
     obj = _entry_points(kind)[name].load()
-    if not (isinstance(obj, type) and issubclass(obj, _BASES[kind])):
-        raise TypeError(f"{obj!r} is not a subclass of {_BASES[kind].__name__}")
+    base = _BASES[kind]
+    if not (isinstance(obj, type) and issubclass(obj, base)):
+        raise TypeError(f"{obj!r} is not a subclass of {base.__name__}")
     return obj
 
 
@@ -60,3 +62,13 @@ def scheme(name: str) -> AbstractScheme:
 
 def case_class(name: str) -> type[AbstractCase]:
     return get("case", name)
+
+
+def study(name: str):
+    return get("study", name)()
+
+
+def clear() -> None:
+    """Forget the entry points and loaded plug-ins (after installing a distribution)."""
+    _entry_points.cache_clear()
+    _load.cache_clear()

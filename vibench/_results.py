@@ -1,8 +1,9 @@
-"""Storage of benchmark results: one JSON file per cell, histories as CSV.
+"""Storage of benchmark results: rows appended to a JSON-lines file, histories as CSV.
 
-The per-cell files are the source of truth; ``results.csv`` is a derived view
-rewritten after every addition, so an interrupted sweep loses at most the cell
-being written and resumes from the others (keyed by :func:`cell_id`).
+The rows file is the source of truth; ``results.csv`` and ``provenance.json``
+are views derived once per sweep, so an interrupted sweep loses at most the
+cell being written and resumes from the others (keyed by :func:`cell_id` and
+checked against the ``code_version`` that made each row).
 
 JSON encoding of non-finite floats: files are strict JSON (``allow_nan=False``),
 so NaN, +inf and -inf are stored as the strings ``"NaN"``, ``"Infinity"`` and
@@ -14,16 +15,11 @@ produced NaN" remain distinguishable in the stored row.
 from __future__ import annotations
 
 import hashlib
-import importlib.metadata
 import json
 import math
 import os
-import platform
-import subprocess
-import sys
 import tempfile
 import warnings
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -32,11 +28,9 @@ import pandas as pd
 
 from vibench._schema import COLUMNS
 
-PROVENANCE_PACKAGES = (
-    "numpy", "scipy", "jax", "jaxlib", "diffrax", "equinox", "pandas", "matplotlib",
-)
-
 _NONFINITE = {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}
+#: histories are what figures draw: nine significant digits keep the committed ones small
+HISTORY_FLOAT = "%.9g"
 
 
 # --- atomic writes ---------------------------------------------------------
@@ -120,63 +114,41 @@ def ordered_columns(columns) -> list[str]:
     return list(COLUMNS) + extra
 
 
-# --- provenance ----------------------------------------------------------------
-
-
-def _package_version(name: str) -> str:
-    try:
-        return importlib.metadata.version(name)
-    except importlib.metadata.PackageNotFoundError:
-        return "not installed"
-
-
-def _git(*args: str) -> str | None:
-    try:
-        done = subprocess.run(
-            ["git", *args], cwd=Path(__file__).resolve().parent,
-            capture_output=True, text=True, timeout=10, check=False,
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return done.stdout if done.returncode == 0 else None
-
-
-def git_state() -> dict[str, Any]:
-    """Commit of the repository holding this file, and whether its tree is dirty."""
-    head = _git("rev-parse", "HEAD")
-    # A fresh repository without commits still answers `git status`.
-    status = _git("status", "--porcelain")
-    return {
-        "commit": "unknown" if head is None else head.strip(),
-        "dirty": "unknown" if status is None else bool(status.strip()),
-    }
-
-
-def collect_provenance() -> dict[str, Any]:
-    return {
-        "time": datetime.now(UTC).isoformat(timespec="seconds"),
-        "python": sys.version.split()[0],
-        "platform": platform.platform(),
-        "machine": platform.machine(),
-        "processor": platform.processor() or "unknown",
-        "cpu_count": os.cpu_count(),
-        "packages": {name: _package_version(name) for name in PROVENANCE_PACKAGES},
-        "git": git_state(),
-    }
-
-
 # --- the store ---------------------------------------------------------------------
 
 
 class ResultStore:
-    """Results of a sweep under ``out_dir``: ``cells/``, ``histories/``, ``results.csv``."""
+    """Results under ``out_dir``: the rows, their histories and the derived views.
+
+    - ``results.jsonl``: one row per line, strict JSON, appended as cells finish
+      (one ``write`` of the whole line, flushed and synced); a later line for
+      the same ``cell_id`` supersedes an earlier one.  It is the source of
+      truth; ``compact()`` rewrites it with the latest row per cell, sorted.
+    - ``histories/<cell_id>.csv``: a cell's diagnostics over time, written
+      (atomically) before its row, so a stored row implies its history.
+    - ``results.csv`` and ``provenance.json``: views derived from the rows by
+      ``write_views()``, once per sweep, never per row.
+
+    A line that does not parse as a row (a writer killed mid-line, an edited
+    file) is reported, left out of every view and of ``has`` (so the cell is
+    recomputed), and set aside into ``rejected.jsonl`` by the next ``compact``.
+    Temporary files (``.tmp*``) are never read.
+    """
+
+    ROWS = "results.jsonl"
+    REJECTED = "rejected.jsonl"
+    RETIRED = "retired.jsonl"
 
     def __init__(self, out_dir: str | os.PathLike):
         self.out_dir = Path(out_dir)
-        self.cells_dir = self.out_dir / "cells"
         self.histories_dir = self.out_dir / "histories"
-        self.cells_dir.mkdir(parents=True, exist_ok=True)
-        self.histories_dir.mkdir(parents=True, exist_ok=True)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._index: dict[str, dict] | None = None
+        self._rejected: list[str] = []
+
+    @property
+    def rows_path(self) -> Path:
+        return self.out_dir / self.ROWS
 
     @property
     def csv_path(self) -> Path:
@@ -186,42 +158,114 @@ class ResultStore:
     def provenance_path(self) -> Path:
         return self.out_dir / "provenance.json"
 
-    def _cell_path(self, cid: str) -> Path:
-        return self.cells_dir / f"{cid}.json"
-
     def _history_path(self, cid: str) -> Path:
         return self.histories_dir / f"{cid}.csv"
 
-    def _read_cell(self, path: Path) -> dict | None:
-        """The stored row, or None (with a warning) when the file is unreadable."""
+    # --- reading ------------------------------------------------------------------------
+
+    def _load(self) -> dict[str, dict]:
+        if self._index is not None:
+            return self._index
+        index: dict[str, dict] = {}
+        self._rejected = []
+        if self.rows_path.is_file():
+            with open(self.rows_path, "rb") as fh:
+                for number, raw in enumerate(fh, 1):
+                    if not raw.strip():
+                        continue
+                    row = self._parse(raw)
+                    if row is None:
+                        text = raw.decode("utf-8", errors="replace").rstrip("\n")
+                        self._rejected.append(text)
+                        warnings.warn(f"{self.rows_path}:{number}: not a result row, set aside "
+                                      f"(the cell is recomputed): {text[:60]!r}", stacklevel=3)
+                        continue
+                    index[row["cell_id"]] = row
+        self._index = index
+        return index
+
+    @staticmethod
+    def _parse(raw: bytes) -> dict | None:
         try:
-            row = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-            warnings.warn(f"ignoring unreadable result cell {path}: {err}", stacklevel=3)
+            row = json.loads(raw.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError):
             return None
-        if not isinstance(row, dict):
-            warnings.warn(f"ignoring result cell {path}: not a JSON object", stacklevel=3)
+        if not isinstance(row, dict) or not isinstance(row.get("cell_id"), str):
             return None
         return _from_json(row)
 
-    def has(self, cid: str) -> bool:
-        """True when the cell is stored and readable (a corrupt file counts as absent)."""
-        path = self._cell_path(cid)
-        return path.is_file() and self._read_cell(path) is not None
+    def get(self, cid: str) -> dict | None:
+        return self._load().get(cid)
+
+    def has(self, cid: str, code_version: str | None = None) -> bool:
+        """True when the cell is stored (and, given ``code_version``, made by that code)."""
+        row = self.get(cid)
+        return row is not None and (code_version is None or row.get("code_version") == code_version)
+
+    def __len__(self) -> int:
+        return len(self._load())
+
+    @property
+    def rejected(self) -> list[str]:
+        """Lines of ``results.jsonl`` that are not rows (found by the last read)."""
+        self._load()
+        return list(self._rejected)
+
+    def rows(self) -> list[dict]:
+        return list(self._load().values())
+
+    # --- writing ------------------------------------------------------------------------
 
     def add(self, row: dict, history: pd.DataFrame | None = None) -> None:
-        """Store one cell; the row is written last so a stored row implies its history."""
+        """Store one cell: its history first (if any), then its row, appended."""
         cid = row.get("cell_id")
         if not isinstance(cid, str) or not cid:
             raise ValueError("row must carry a non-empty string 'cell_id' (see vibench.cell_id)")
+        index = self._load()
+        line = (_dumps(row, sort_keys=True, separators=(",", ":")) + "\n").encode("utf-8")
         if history is not None:
-            atomic_write_text(self._history_path(cid), history.to_csv(index=False))
-        atomic_write_text(self._cell_path(cid), _dumps(row, indent=1, sort_keys=True) + "\n")
-        self.write_csv()
+            self.histories_dir.mkdir(exist_ok=True)
+            atomic_write_text(self._history_path(cid),
+                              history.to_csv(index=False, float_format=HISTORY_FLOAT))
+        fd = os.open(self.rows_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+        try:
+            if os.fstat(fd).st_size and not self._ends_with_newline():
+                line = b"\n" + line  # a torn last line stays a line of its own
+            os.write(fd, line)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        index[cid] = _from_json(json.loads(line))
 
-    def rows(self) -> list[dict]:
-        rows = (self._read_cell(p) for p in sorted(self.cells_dir.glob("*.json")))
-        return [r for r in rows if r is not None]
+    def _ends_with_newline(self) -> bool:
+        with open(self.rows_path, "rb") as fh:
+            fh.seek(-1, os.SEEK_END)
+            return fh.read(1) == b"\n"
+
+    def compact(self, keep=None) -> int:
+        """Rewrite ``results.jsonl`` with the latest row per cell, sorted by cell id.
+
+        Rejected lines go to ``rejected.jsonl``; with ``keep`` (a set of cell
+        ids), rows outside it are moved to ``retired.jsonl``, never dropped.
+        Returns the number of rows retired.
+        """
+        index = self._load()
+        retired = [] if keep is None else sorted(c for c in index if c not in keep)
+        for name, lines in ((self.REJECTED, self._rejected),
+                            (self.RETIRED, [_dumps(index[c], sort_keys=True,
+                                                   separators=(",", ":")) for c in retired])):
+            if lines:
+                with open(self.out_dir / name, "a", encoding="utf-8") as fh:
+                    fh.write("".join(x + "\n" for x in lines))
+        for cid in retired:
+            del index[cid]
+        text = "".join(_dumps(index[c], sort_keys=True, separators=(",", ":")) + "\n"
+                       for c in sorted(index))
+        atomic_write_text(self.rows_path, text)
+        self._rejected = []
+        return len(retired)
+
+    # --- views --------------------------------------------------------------------------
 
     def table(self) -> pd.DataFrame:
         """All stored cells, columns in schema order; absent metrics are NaN."""
@@ -232,11 +276,12 @@ class ResultStore:
         # A column that is None in every row would stay object-typed; make it a NaN column.
         blank = [c for c in df.columns if df[c].isna().all()]
         df[blank] = np.nan
-        keys = ["study", "case", "scheme", "nodes", "dt"]
+        keys = ["study", "case", "scheme", "nodes", "dt", "cell_id"]
         return df.sort_values(keys, kind="stable", na_position="last").reset_index(drop=True)
 
     def write_csv(self) -> Path:
-        atomic_write_text(self.csv_path, self.table().to_csv(index=False))
+        table = self.table().drop(columns=["provenance"], errors="ignore")
+        atomic_write_text(self.csv_path, table.to_csv(index=False))
         return self.csv_path
 
     def history(self, cid: str) -> pd.DataFrame | None:
@@ -255,15 +300,35 @@ class ResultStore:
         found = {cid: self.history(cid) for cid in cell_ids}
         return {cid: h for cid, h in found.items() if h is not None}
 
+    def summary(self) -> dict[str, Any]:
+        """Which code and environments made the stored rows (from the rows themselves)."""
+        commits: dict[str, int] = {}
+        envs: dict[str, dict] = {}
+        for row in self.rows():
+            prov = row.get("provenance") or {}
+            git = prov.get("git") or {}
+            key = f"{git.get('commit', 'unknown')}{' (dirty)' if git.get('dirty') else ''}"
+            commits[key] = commits.get(key, 0) + 1
+            env = {k: prov.get(k) for k in ("packages", "jax_backend", "jax_device", "x64",
+                                             "python", "platform")}
+            envs.setdefault(_dumps(env, sort_keys=True), env)
+        return {"rows": len(self), "commits": dict(sorted(commits.items())),
+                "environments": list(envs.values())}
+
     def write_provenance(self, extra: dict | None = None) -> dict:
-        prov = collect_provenance()
-        prov.update(extra or {})
+        """``provenance.json``: the rows' commits and environments, plus ``extra``."""
+        prov = self.summary() | dict(extra or {})
         atomic_write_text(self.provenance_path, _dumps(prov, indent=1, sort_keys=True) + "\n")
         return prov
 
+    def write_views(self, extra: dict | None = None) -> None:
+        self.write_csv()
+        self.write_provenance(extra)
+
     def read_provenance(self) -> dict:
         """The stored provenance, or {} when none was written (or it is unreadable)."""
-        if not self.provenance_path.is_file():
+        try:
+            prov = json.loads(self.provenance_path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
             return {}
-        prov = self._read_cell(self.provenance_path)
-        return prov if prov is not None else {}
+        return _from_json(prov) if isinstance(prov, dict) else {}

@@ -29,10 +29,17 @@ BLOWUP = 1e6
 ENERGY_BLOWUP = 1e3
 
 
+#: what a cell does: integrate in time, linearize the case (its linear theory), or
+#: solve the reference that runs of the case to ``dt`` (the horizon) are checked against
+TASKS = ("run", "stability", "reference")
+
+
 @dataclasses.dataclass(frozen=True)
 class Cell:
+    """One unit of work, as plain data: it travels to workers as JSON (``config``)."""
+
     case: str
-    scheme: str
+    scheme: str | None
     nodes: int | None = None
     dt: float | None = None
     steps: int | None = None
@@ -45,11 +52,48 @@ class Cell:
     #: saved frames (None: every step, within FRAME_BUDGET); fixing it lets a
     #: ladder of step counts share one compiled loop
     frames: int | None = None
+    task: str = "run"
+    #: the most steps an adaptive run may take (None: unbounded); beyond them it fails
+    max_steps: int | None = None
 
     def config(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
         out["params"] = dict(self.params)
         return out
+
+    @classmethod
+    def from_config(cls, config: dict[str, Any]) -> Cell:
+        fields = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(config) - fields)
+        if unknown:
+            raise BadInput(f"unknown cell field {unknown[0]!r}; allowed: "
+                           f"{', '.join(sorted(fields))}")
+        cfg = dict(config)
+        cfg["params"] = tuple(sorted(dict(cfg.get("params") or {}).items()))
+        return cls(**cfg)
+
+    @property
+    def id(self) -> str:
+        from vibench._results import cell_id
+
+        return cell_id(self.config())
+
+
+#: the scheme behind ``error_vs_reference``
+REFERENCE_SCHEME = "diffrax-dopri8"
+
+
+def code_version(cell: Cell) -> str:
+    """The version of the code that makes this cell's row (see ``vibench._provenance``)."""
+    from vibench._provenance import code_version as version
+
+    case = make_case(cell.case, cell.nodes, dict(cell.params))
+    parts: list[Any] = [type(case), type(case.model)]
+    if cell.scheme is not None:
+        parts.append(_registry.get("scheme", cell.scheme))
+    if cell.reference or cell.task == "reference":
+        parts.append(_registry.get("scheme", REFERENCE_SCHEME))
+    return version(*parts)
 
 
 def make_case(name: str, nodes: int | None, params: dict[str, float]) -> AbstractCase:
@@ -102,13 +146,24 @@ def _invariants_fn(model):
     return _INVARIANTS[key]
 
 
+#: frames per call of the compiled invariants: every run of a model, however many frames
+#: it saved, uses one executable (the last chunk is padded with its last frame)
+CHUNK = 256
+
+
 def _invariants(case: AbstractCase, traj: Trajectory):
     import jax
     import jax.numpy as jnp
 
     prm = {k: jnp.asarray(v, jnp.float64) for k, v in case.model_params().items()}
-    q, p = jnp.asarray(traj.q), jnp.asarray(traj.p)
-    return jax.tree_util.tree_map(np.asarray, _invariants_fn(case.model)(q, p, prm))
+    fn, n = _invariants_fn(case.model), len(traj.t)
+    parts = []
+    for start in range(0, n, CHUNK):
+        idx = np.minimum(np.arange(start, start + CHUNK), n - 1)
+        out = fn(jnp.asarray(traj.q[idx]), jnp.asarray(traj.p[idx]), prm)
+        keep = min(CHUNK, n - start)
+        parts.append(jax.tree_util.tree_map(lambda x, m=keep: np.asarray(x)[:m], out))
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *parts)
 
 
 def _decimate(n: int) -> np.ndarray:
@@ -185,25 +240,100 @@ def _blowup(traj: Trajectory, dt: float) -> Trajectory:
 
 
 _REFERENCES: dict[str, np.ndarray] = {}
+#: the reference run's tolerances
+REFERENCE_TOL = 1e-12
+
+
+def _reference_path(case: AbstractCase, t_final: float):
+    """Where the reference's final state is kept on disk (next to the compilation cache),
+    keyed by the code that computes it and the cell it is for; None when the cache is off."""
+    import hashlib
+    from pathlib import Path
+
+    from vibench._jax import cache_dir
+    from vibench._provenance import code_version as version
+
+    where = cache_dir()
+    if where is None:
+        return None
+    code = version(type(case), type(case.model), _registry.get("scheme", REFERENCE_SCHEME))
+    key = json.dumps([code, case.name, case.nodes, case.params, repr(t_final), REFERENCE_TOL],
+                     sort_keys=True)
+    name = hashlib.sha256(key.encode()).hexdigest()[:24] + ".npy"
+    return Path(where) / "vibench-references" / name
 
 
 def reference_solution(case: AbstractCase, t_final: float) -> np.ndarray:
-    """Final configuration from diffrax Dopri8, adaptive at rtol = atol = 1e-12."""
+    """Final configuration from diffrax Dopri8, adaptive at rtol = atol = 1e-12.
+
+    Kept in this process and on disk (``_reference_path``), so that the bench's
+    workers solve each reference once between them (the bench computes the
+    references of its timing studies beside its other cells, ahead of them).
+    """
+    t_final = float(f"{t_final:.12g}")  # dt * steps: the same horizon to round-off
     key = json.dumps([case.name, case.nodes, case.params, repr(t_final)], sort_keys=True)
-    if key not in _REFERENCES:
-        ref = _registry.scheme("diffrax-dopri8")
-        steps = 64
-        traj = ref.solve(case, t_final / steps, steps, frames=2, rtol=1e-12, atol=1e-12)
-        if traj.status != "ok":
-            raise RuntimeError(f"reference run failed: {traj.reason}")
-        _REFERENCES[key] = traj.q[-1]
+    if key in _REFERENCES:
+        return _REFERENCES[key]
+    path = _reference_path(case, t_final)
+    if path is not None and path.is_file():
+        try:
+            _REFERENCES[key] = np.load(path)
+            return _REFERENCES[key]
+        except (OSError, ValueError):
+            pass  # unreadable: solve again
+    ref = _registry.scheme(REFERENCE_SCHEME)
+    steps = 64
+    traj = ref.solve(case, t_final / steps, steps, frames=2, rtol=REFERENCE_TOL,
+                     atol=REFERENCE_TOL)
+    if traj.status != "ok":
+        raise RuntimeError(f"reference run failed: {traj.reason}")
+    _REFERENCES[key] = traj.q[-1]
+    if path is not None:
+        import io
+
+        from vibench._results import atomic_write_bytes
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        buf = io.BytesIO()
+        np.save(buf, traj.q[-1])
+        atomic_write_bytes(path, buf.getvalue())
     return _REFERENCES[key]
 
 
+def _base_row(cell: Cell, case: AbstractCase | None, dt, steps) -> dict[str, Any]:
+    row = {c: None for c in COLUMNS}
+    row.update(study=cell.study, task=cell.task, case=cell.case, scheme=cell.scheme,
+               nodes=cell.nodes if case is None else case.nodes, dt=dt, steps=steps,
+               t_final=None if dt is None or steps is None else dt * steps, rtol=cell.rtol,
+               atol=cell.atol, repeats=cell.repeats,
+               params=json.dumps(dict(cell.params) if case is None else case.params,
+                                 sort_keys=True))
+    return row
+
+
+def _failed(row: dict, err: BaseException, where: str) -> dict:
+    row.update(status="failed", reason=f"{where}: {type(err).__name__}: {err}"[:300])
+    return row
+
+
 def run_cell(cell: Cell) -> tuple[dict[str, Any], pd.DataFrame]:
-    """Run one cell; return its row (COLUMNS plus case_* fields) and its history."""
-    scheme: AbstractScheme = _registry.scheme(cell.scheme)
+    """Run one cell; return its row (COLUMNS plus case_* fields) and its history.
+
+    Raises ``BadInput`` for a cell that is not allowed (unknown names, bad
+    parameters, a scheme that does not run the case), before anything runs.
+    Everything after that (the run, the reference solve, the diagnostics, the
+    case's own evaluation) that fails makes a failed row with its reason.
+    """
+    if cell.task not in TASKS:
+        raise BadInput(f"unknown task {cell.task!r}; allowed: {', '.join(TASKS)}")
     case = make_case(cell.case, cell.nodes, dict(cell.params))
+    if cell.task == "stability":
+        return _run_stability(cell, case)
+    if cell.task == "reference":
+        return _run_reference(cell, case)
+    if cell.scheme is None:
+        raise BadInput("a run needs a scheme")
+    scheme: AbstractScheme = _registry.scheme(cell.scheme)
     dt = case.default_dt if cell.dt is None else cell.dt
     steps = case.default_steps if cell.steps is None else cell.steps
     check_step(dt, steps)
@@ -213,35 +343,74 @@ def run_cell(cell: Cell) -> tuple[dict[str, Any], pd.DataFrame]:
                if kind not in scheme.model_kinds else f"it runs: {scheme.description}")
         raise BadInput(f"scheme {scheme.name} does not run case {case.name}; {why}")
     frames = choose_frames(steps, case.model.n_dof) if cell.frames is None else cell.frames
+    row = _base_row(cell, case, dt, steps)
+    row.update(family=scheme.family, temporal_order=scheme.temporal_order,
+               symplectic=scheme.symplectic)
     try:
         traj = scheme.solve(case, dt, steps, frames=frames, rtol=cell.rtol, atol=cell.atol,
-                            repeats=cell.repeats)
-    except BadInput:
-        raise
+                            repeats=cell.repeats, max_steps=cell.max_steps)
     except Exception as err:  # a failing run is a result, not a crash of the sweep
         traj = Trajectory(t=np.zeros(1), q=np.zeros((1, case.model.n_coords)),
                           p=np.zeros((1, case.model.n_dof)), status="failed",
                           reason=f"{type(err).__name__}: {err}"[:300])
     traj = _blowup(traj, dt)
-    row = {c: None for c in COLUMNS}
     row.update(
-        study=cell.study, case=case.name, scheme=scheme.name, nodes=case.nodes, dt=dt,
-        steps=steps, t_final=dt * steps, rtol=cell.rtol, atol=cell.atol,
-        params=json.dumps(case.params, sort_keys=True), status=traj.status,
-        reason=traj.reason, failed_step=traj.failed_step, wall_time_s=traj.wall_time_s,
-        compile_time_s=traj.compile_time_s, repeats=traj.repeats,
+        status=traj.status, reason=traj.reason, failed_step=traj.failed_step,
+        wall_time_s=traj.wall_time_s, compile_time_s=traj.compile_time_s, repeats=traj.repeats,
         newton_iterations=traj.stats.get("newton_iterations"),
         jacobian_updates=traj.stats.get("jacobian_updates"),
         num_steps=traj.stats.get("num_steps"), rhs_evals=traj.stats.get("rhs_evals"),
-        temporal_order=scheme.temporal_order, symplectic=scheme.symplectic,
     )
-    fields, history = diagnostics(case, traj, dt)
-    row.update(fields, status=traj.status, reason=traj.reason, failed_step=traj.failed_step)
+    history = pd.DataFrame({"t": traj.t}).iloc[_decimate(len(traj.t))]
+    try:
+        fields, history = diagnostics(case, traj, dt)
+        row.update(fields, status=traj.status, reason=traj.reason, failed_step=traj.failed_step)
+    except Exception as err:
+        return {k: _plain(v) for k, v in _failed(row, err, "diagnostics").items()}, history
     if cell.reference and traj.status == "ok":
-        row["error_vs_reference"] = mt.max_norm_error(traj.q[-1], reference_solution(
-            case, dt * steps))
-    row.update(case.evaluate(traj))
+        try:
+            row["error_vs_reference"] = mt.max_norm_error(traj.q[-1], reference_solution(
+                case, dt * steps))
+        except Exception as err:
+            return {k: _plain(v) for k, v in _failed(row, err, "reference").items()}, history
+    try:
+        row.update(case.evaluate(traj))
+    except Exception as err:
+        _failed(row, err, "case evaluation")
     return {k: _plain(v) for k, v in row.items()}, history
+
+
+def _run_reference(cell: Cell, case: AbstractCase) -> tuple[dict[str, Any], pd.DataFrame]:
+    """Solve (or find on disk) the reference of runs of the case to ``cell.dt``."""
+    import time
+
+    row = _base_row(cell, case, cell.dt, 1)
+    start = time.perf_counter()
+    try:
+        reference_solution(case, cell.dt)
+    except Exception as err:
+        _failed(row, err, "reference")
+    else:
+        row["status"] = "ok"
+    row["wall_time_s"] = time.perf_counter() - start
+    return {k: _plain(v) for k, v in row.items()}, pd.DataFrame({"t": []})
+
+
+def _run_stability(cell: Cell, case: AbstractCase) -> tuple[dict[str, Any], pd.DataFrame]:
+    """The case's linear theory as a row: critical speed, its frequency and kind."""
+    import time
+
+    row = _base_row(cell, case, None, None)
+    start = time.perf_counter()
+    try:
+        out = case.stability()
+    except Exception as err:
+        _failed(row, err, "stability")
+    else:
+        row.update(status="ok", case_u_critical=out.get("u_critical"),
+                   case_omega_critical=out.get("omega_critical"), case_kind=out.get("kind"))
+    row["wall_time_s"] = time.perf_counter() - start
+    return {k: _plain(v) for k, v in row.items()}, pd.DataFrame({"t": []})
 
 
 def _plain(v):

@@ -10,9 +10,13 @@ from __future__ import annotations
 
 COLUMNS: dict[str, str] = {
     "cell_id": "hash of the cell's full configuration (resume key)",
-    "study": "which study of the bench the cell belongs to (free text, e.g. 'long')",
+    "code_version": "hash of the sources that made the row (engine, scheme, case, model, "
+                    "reference); a resumed bench recomputes a row whose code changed",
+    "study": "which study of the bench the cell belongs to (a registered study, or 'run')",
+    "task": "run (a time integration) | stability (the linear theory of the case)",
     "case": "case name (registry key)",
     "scheme": "scheme name (registry key)",
+    "family": "declared family of the scheme (variational, runge-kutta, peer, ...)",
     "nodes": "number of spatial nodes",
     "dt": "time step (initial step for adaptive runs)",
     "steps": "number of time steps requested",
@@ -43,6 +47,8 @@ COLUMNS: dict[str, str] = {
     "rhs_evals": "right-hand-side (or residual) evaluations, where the scheme counts them",
     "temporal_order": "declared temporal order of the scheme",
     "symplectic": "declared: is the scheme symplectic",
+    "provenance": "JSON: git commit and dirty flag, versions of vibench and the numerical "
+                  "libraries, JAX backend, device and x64 (results.jsonl only, not results.csv)",
 }
 
 HISTORY_COLUMNS: dict[str, str] = {

@@ -15,29 +15,52 @@ import vibench._jax  # noqa: F401  (float64)
 from vibench._interfaces import AbstractModel
 from vibench._newton import newton_solve
 
+_COMPILED: dict = {}
+
+
+def _once(model: AbstractModel, name: str, build):
+    """One compiled function per model shape and purpose (parameters are traced)."""
+    key = (model.static_key(), name)
+    if key not in _COMPILED:
+        _COMPILED[key] = jax.jit(build())
+    return _COMPILED[key]
+
 
 def equilibrium(model: AbstractModel, q_guess, prm) -> tuple[np.ndarray, bool]:
     """Newton solve of ``a(q, 0) = 0``: the equilibrium of the discrete model itself."""
+
+    def build():
+        def solve(q0, prm):
+            def accel(q):
+                return model.acceleration(q, jnp.zeros_like(q), prm)
+
+            q, _, ok = newton_solve(accel, q0, tol=1e-15, maxiter=50)
+            return q, ok
+
+        return solve
+
     prm = {k: jnp.asarray(v, jnp.float64) for k, v in prm.items()}
-
-    def accel(q):
-        return model.acceleration(q, jnp.zeros_like(q), prm)
-
-    q, _, ok = newton_solve(accel, jnp.asarray(q_guess, jnp.float64), tol=1e-15, maxiter=50)
+    q, ok = _once(model, "equilibrium", build)(jnp.asarray(q_guess, jnp.float64), prm)
     return np.asarray(q), bool(ok)
 
 
 def linearization(model: AbstractModel, q_eq, prm) -> np.ndarray:
     """The companion matrix ``A`` (2n x 2n) at ``(q_eq, 0)``, by automatic differentiation."""
-    prm = {k: jnp.asarray(v, jnp.float64) for k, v in prm.items()}
     n = model.n_dof
 
-    def rhs(y):
-        q, v = y[:n], y[n:]
-        return jnp.concatenate([v, model.acceleration(q, v, prm)])
+    def build():
+        def companion(y0, prm):
+            def rhs(y):
+                q, v = y[:n], y[n:]
+                return jnp.concatenate([v, model.acceleration(q, v, prm)])
 
+            return jax.jacfwd(rhs)(y0)
+
+        return companion
+
+    prm = {k: jnp.asarray(v, jnp.float64) for k, v in prm.items()}
     y0 = jnp.concatenate([jnp.asarray(q_eq, jnp.float64), jnp.zeros(n)])
-    return np.asarray(jax.jacfwd(rhs)(y0))
+    return np.asarray(_once(model, "linearization", build)(y0, prm))
 
 
 class LocalChart(AbstractModel):

@@ -1,4 +1,4 @@
-"""Command line: ``vibench list | run | stability | bench | report``.
+"""Command line: ``vibench list | run | stability | bench | compare | report``.
 
 Exit codes: 0 success, 1 a run failed (or diverged), 2 bad input (the message
 says what was wrong and what is allowed).
@@ -39,7 +39,7 @@ def _parse_sets(pairs: list[str]) -> dict[str, float]:
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="vibench", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    lst = sub.add_parser("list", help="registered schemes and cases")
+    lst = sub.add_parser("list", help="registered schemes, cases and studies")
     lst.add_argument("--json", action="store_true")
     run = sub.add_parser("run", help="run one cell")
     run.add_argument("--case", required=True)
@@ -62,12 +62,28 @@ def _parser() -> argparse.ArgumentParser:
     stab.add_argument("--nodes", type=int)
     stab.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     stab.add_argument("--json", action="store_true")
-    bench = sub.add_parser("bench", help="the default grid: table and report")
+    bench = sub.add_parser("bench", help="the default grid (or a subset): table and report")
     bench.add_argument("--quick", action="store_true", help="a small grid (smoke test)")
-    bench.add_argument("--out", type=Path, default=None)
+    bench.add_argument("--out", type=Path, default=None,
+                       help="result store (default reports/bench, reports/quick with --quick)")
+    bench.add_argument("--study", action="append", default=None, metavar="NAME",
+                       help="only this study (repeatable); `vibench list` names them")
+    bench.add_argument("--scheme", action="append", default=None, metavar="NAME",
+                       help="only this scheme in every study (repeatable)")
     bench.add_argument("--case", action="append", default=None, metavar="NAME",
-                       help="only the grid's cells of this case (repeatable); the adaptive "
-                            "dt-limit and u_cf(beta) studies run with the full grid only")
+                       help="only cells of this case (repeatable)")
+    bench.add_argument("--jobs", type=int, default=1,
+                       help="worker processes of a local pool (default 1: in this process)")
+    bench.add_argument("--executor", choices=("serial", "pool", "dask"), default=None,
+                       help="where cells run (default: serial, or pool with --jobs > 1)")
+    bench.add_argument("--scheduler", default=None, metavar="ADDR",
+                       help="Dask scheduler address for --executor dask (tcp://host:port)")
+    bench.add_argument("--no-report", action="store_true", help="store rows only")
+    cmp_ = sub.add_parser("compare", help="conservation and accuracy regressions between "
+                                          "two result stores (exit 1 on a degradation)")
+    cmp_.add_argument("old", type=Path, help="the baseline store")
+    cmp_.add_argument("new", type=Path, help="the store to check")
+    cmp_.add_argument("--json", action="store_true", help="every judged value as JSON")
     rep = sub.add_parser("report", help="rebuild the report from stored results")
     rep.add_argument("dir", type=Path)
     return p
@@ -76,8 +92,8 @@ def _parser() -> argparse.ArgumentParser:
 def cmd_list(args) -> int:
     from vibench import _registry
 
-    rows = {kind + "s": {n: c.description for n, c in _registry.available(kind).items()}
-            for kind in ("scheme", "case")}
+    rows = {plural: {n: c.description for n, c in _registry.available(kind).items()}
+            for kind, plural in (("scheme", "schemes"), ("case", "cases"), ("study", "studies"))}
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
@@ -118,20 +134,26 @@ def _cell_from_args(args):
 
 
 def cmd_run(args) -> int:
-    from vibench._runner import run_cell
-
     cell = _cell_from_args(args)
-    from vibench._results import ResultStore, cell_id
+    from vibench._results import ResultStore
+    from vibench._worker import execute
 
-    row, history = run_cell(cell)
-    row["cell_id"] = cell_id(cell.config())
+    result = execute(cell.config())
+    row = result["row"]
+    if row.get("code_version") is None:  # the cell is not allowed: say why, store nothing
+        raise BadInput(str(row["reason"]).removeprefix("bad input: "))
     if args.out is not None:
-        ResultStore(args.out).add(row, history)
+        import io
+
+        import pandas as pd
+
+        text = result["history"]
+        ResultStore(args.out).add(row, None if text is None else pd.read_csv(io.StringIO(text)))
     if args.json:
         print(json.dumps(row, default=str))
     else:
         for key, value in row.items():
-            if value is not None:
+            if value is not None and key != "provenance":
                 print(f"{key:28s} {value}")
     return 0 if row["status"] == "ok" else 1
 
@@ -169,35 +191,49 @@ def cmd_stability(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from vibench._sweep import sweep
+    from vibench._bench import bench
+    from vibench._executors import make_executor
 
     out = args.out or (DEFAULT_OUT.with_name("quick") if args.quick else DEFAULT_OUT)
-    if not args.case:
-        return sweep(out, quick=args.quick)
-    from vibench import _registry
-    from vibench._bench import grid
+    kind = args.executor or ("pool" if args.jobs > 1 else "serial")
+    if kind == "dask" and args.jobs != 1:
+        raise BadInput("--jobs sets a local pool; with --executor dask the cluster's workers "
+                       "run the cells")
+    from vibench._bench import make_plan, studies
 
-    known = _registry.names("case")
-    unknown = [c for c in args.case if c not in known]
-    if unknown:
-        raise BadInput(f"unknown case {unknown[0]!r}; allowed: {', '.join(sorted(known))}")
-    cells = [c for c in grid(args.quick) if c.case in args.case]
-    return sweep(out, quick=args.quick, cells=cells)
+    make_plan(args.quick, args.scheme, args.case)  # bad names fail before anything starts
+    studies(args.study)
+    executor = make_executor(kind, args.jobs, args.scheduler)
+    return bench(out, quick=args.quick, study_names=args.study, schemes=args.scheme,
+                 cases=args.case, executor=executor, report=not args.no_report)
 
 
 def cmd_report(args) -> int:
     from vibench._report import write_report
+    from vibench._results import ResultStore
 
-    if not (args.dir / "cells").is_dir():
-        raise BadInput(f"{args.dir} holds no stored results (expected {args.dir / 'cells'}/)")
+    if not (args.dir / ResultStore.ROWS).is_file():
+        raise BadInput(f"{args.dir} holds no stored results "
+                       f"(expected {args.dir / ResultStore.ROWS})")
     paths = write_report(args.dir)
     for p in paths.values():
         print(p)
     return 0
 
 
+def cmd_compare(args) -> int:
+    from vibench._compare import compare, summary
+
+    result = compare(args.old, args.new)
+    if args.json:
+        print(result.findings.to_json(orient="records"))
+    else:
+        print(summary(result))
+    return 0 if result.ok else 1
+
+
 COMMANDS = {"list": cmd_list, "run": cmd_run, "stability": cmd_stability, "bench": cmd_bench,
-            "report": cmd_report}
+            "compare": cmd_compare, "report": cmd_report}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -18,10 +18,11 @@ from vibench._runner import make_case
 
 pytestmark = pytest.mark.speed
 
-ROD = [("spacetime-vi", 32), ("spacetime-vi", 128), ("spacetime-vi", 512),
-       ("spacetime-vi-midpoint", 128), ("symplectic-euler", 128), ("diffrax-tsit5", 32),
-       ("diffrax-tsit5", 128), ("diffrax-tsit5", 512)]
-TUBE = ["spacetime-vi", "spacetime-vi-midpoint", "diffrax-tsit5"]
+#: the bench's ``scaling`` study times every scheme; these guard the hot loops of the
+#: explicit variational step, the implicit one and the baseline against regressions
+ROD = [("spacetime-vi", 32), ("spacetime-vi", 512), ("spacetime-vi-midpoint", 128),
+       ("diffrax-tsit5", 32), ("diffrax-tsit5", 512)]
+TUBE = ["spacetime-vi", "diffrax-tsit5"]
 STEPS = 1000
 
 
@@ -53,3 +54,25 @@ def test_cantilever_steps(benchmark, scheme):
     case = make_case("cantilever-flutter", 12,
                      {"EA": 3e3, "GA": 3e3, "rhoI": 1e-4, "amplitude": 0.05})
     _bench(benchmark, scheme, case, 1e-4, STEPS)
+
+
+def test_store_add_at_ten_thousand_cells(benchmark, tmp_path):
+    """One ``ResultStore.add`` (row appended and synced) into a store of 10^4 cells."""
+    import itertools
+    import json
+
+    from vibench import COLUMNS
+    from vibench._provenance import environment
+    from vibench._results import ResultStore, _dumps
+
+    row = {c: 1.0 for c in COLUMNS} | {"status": "ok", "reason": None,
+                                        "provenance": environment(), "params": "{}"}
+    lines = [_dumps(row | {"cell_id": f"{k:016x}"}) for k in range(10_000)]
+    (tmp_path / "results.jsonl").write_text("\n".join(lines) + "\n")
+    store = ResultStore(tmp_path)
+    assert len(store) == 10_000
+    ids = itertools.count(10_000)
+    benchmark.pedantic(lambda: store.add(row | {"cell_id": f"{next(ids):016x}"}), rounds=200,
+                       warmup_rounds=5)
+    assert len(ResultStore(tmp_path)) == 10_000 + 205
+    assert json.loads((tmp_path / "results.jsonl").read_text().splitlines()[-1])["status"] == "ok"

@@ -1,0 +1,300 @@
+"""The open bench: plug-in schemes enter it, code versions key its rows, executors run it."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from vibench._bench import _Engine, batches, bench, make_plan, studies
+from vibench._executors import SerialExecutor
+from vibench._results import ResultStore
+from vibench._runner import Cell, code_version
+
+#: a scheme in a distribution of its own: a new family, explicit planar models only
+THROWAWAY = '''
+"""A throwaway scheme: the trapezoidal discrete Lagrangian under another name."""
+from typing import ClassVar, final
+
+from vibench.schemes._variational import VariationalScheme
+
+
+@final
+class Throwaway(VariationalScheme):
+    name: ClassVar[str] = "throwaway-vi"
+    description: ClassVar[str] = "a test plug-in (trapezoidal, 2nd order)"
+    family: ClassVar[str] = "throwaway"
+    temporal_order: ClassVar[int] = 2
+    conserves: ClassVar[frozenset[str]] = frozenset(
+        {"linear_momentum", "angular_momentum", "energy_bounded"})
+
+    def supports(self, case):
+        # planar models without constraints: the free rod and the seed's stretching tube
+        return super().supports(case) and not case.model.lie and not case.model.constrained
+
+    def discrete_lagrangian(self, model, q0, q1, v, dt, prm):
+        return 0.5 * dt * (model.lagrangian(q0, v, prm) + model.lagrangian(q1, v, prm))
+
+    def discrete_forces(self, model, q0, q1, v, dt, prm):
+        return 0.5 * dt * model.force(q0, v, prm), 0.5 * dt * model.force(q1, v, prm)
+'''
+
+
+def _distribution(root: Path) -> Path:
+    """``vbx_throwaway`` with a dist-info registering it under ``vibench.schemes``."""
+    pkg = root / "vbx_throwaway"
+    pkg.mkdir(parents=True)
+    (pkg / "__init__.py").write_text(THROWAWAY)
+    info = root / "vbx_throwaway-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: vbx-throwaway\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(
+        "[vibench.schemes]\nthrowaway-vi = vbx_throwaway:Throwaway\n")
+    return root
+
+
+def _vibench(args, env_path, cwd, check=True):
+    env = dict(os.environ, PYTHONPATH=str(env_path))
+    done = subprocess.run([sys.executable, "-m", "vibench", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=900)
+    if check:
+        assert done.returncode == 0, done.stdout + done.stderr
+    return done
+
+
+@pytest.mark.xdist_group("free-rod-2d")
+def test_a_scheme_from_its_own_distribution_enters_list_conformance_and_bench(tmp_path):
+    dist = _distribution(tmp_path / "site")
+    listed = json.loads(_vibench(["list", "--json"], dist, tmp_path).stdout)
+    assert "throwaway-vi" in listed["schemes"]
+    # the public conformance suite runs on it (one case, to stay short)
+    code = ("from vibench.conformance import check_scheme; "
+            "print(check_scheme('throwaway-vi', cases=['free-rod-2d']))")
+    env = dict(os.environ, PYTHONPATH=str(dist))
+    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0 and done.stdout.strip() == "[]", done.stdout + done.stderr
+    # every quick study that runs a planar unconstrained case takes it, with no edit to vibench
+    out = tmp_path / "store"
+    _vibench(["bench", "--quick", "--scheme", "throwaway-vi", "--out", str(out), "--no-report"],
+             dist, tmp_path)
+    table = ResultStore(out).table()
+    assert set(table["scheme"].dropna()) == {"throwaway-vi"}
+    assert set(table["study"]) >= {"long", "convergence", "stability", "scaling", "long-time"}
+    assert (table["status"] == "ok").all(), table[["study", "reason"]]
+
+    # edit the scheme's source: exactly its cells are recomputed, and the bench says how many
+    before = table.set_index("cell_id")
+    mine = before["scheme"] == "throwaway-vi"  # the linear theory's cells use no scheme
+    mod = dist / "vbx_throwaway" / "__init__.py"
+    mod.write_text(mod.read_text() + "\n# an edit\n")
+    log = _vibench(["bench", "--quick", "--scheme", "throwaway-vi", "--out", str(out),
+                    "--no-report"], dist, tmp_path).stderr
+    assert (f"{int(mine.sum())} stored cells were made by code that has changed since and "
+            f"are recomputed: throwaway-vi {int(mine.sum())}") in log
+    assert f"{int((~mine).sum())} stored, {int(mine.sum())} to run" in log
+    after = ResultStore(out).table().set_index("cell_id")
+    assert sorted(after.index) == sorted(before.index)  # same cells, nothing mixed in
+    changed = after["code_version"] != before.loc[after.index, "code_version"]
+    assert (changed == mine.loc[after.index]).all()
+
+
+def test_editing_one_scheme_changes_only_its_cells_versions(tmp_path, monkeypatch):
+    from vibench import _provenance
+
+    cells = [Cell("free-rod-2d", s, nodes=4, steps=10) for s in
+             ("spacetime-vi", "symplectic-euler", "diffrax-tsit5")]
+    old = [code_version(c) for c in cells]
+    source = _provenance._source_hash
+    target = "vibench.schemes.symplectic_euler"
+    monkeypatch.setattr(_provenance, "_source_hash",
+                        lambda name: source(name) + ("edited" if name == target else ""))
+    new = [code_version(c) for c in cells]
+    assert [a != b for a, b in zip(old, new, strict=True)] == [False, True, False]
+    # the engine is in every cell's version; the report and the studies in none
+    from vibench import _registry
+
+    mods = _provenance.modules_of(_registry.get("scheme", "spacetime-vi"),
+                                  _registry.get("case", "free-rod-2d"))
+    assert "vibench._runner" in mods and "vibench.schemes.spacetime_vi" in mods
+    assert not any(m.startswith(("vibench._report", "vibench.studies")) for m in mods)
+
+
+def test_the_plan_takes_schemes_by_capability_not_by_name():
+    plan = make_plan(quick=False)
+    every = {s.name for s in plan.supporting("free-rod-2d")}
+    cells = [c for st in studies(["long"]) for c in st.cells(plan) if c.case == "free-rod-2d"]
+    assert {c.scheme for c in cells} == every
+    # a declared step budget shortens the implicit baseline's long rod run
+    kv = [c for c in cells if c.scheme == "diffrax-kvaerno5"]
+    assert kv and kv[0].steps == 500
+    # the quick grid takes each family's representatives on the costly cases
+    quick = make_plan(quick=True)
+    taken = {s.name for s in quick.take("cantilever-flutter", 6)}
+    assert taken == {"spacetime-vi", "diffrax-tsit5"}
+
+
+def test_batches_group_cells_that_share_an_executable():
+    cells = [Cell("free-rod-2d", "spacetime-vi", nodes=8, dt=1 / k, steps=k, study="a")
+             for k in (10, 20)] + [Cell("free-rod-2d", "spacetime-vi", nodes=16, steps=10),
+                                   Cell("stretch3", "spacetime-vi", steps=5, study="b")]
+    groups = batches(cells)
+    assert sorted(len(b) for b in groups) == [1, 1, 2]
+    assert {c.nodes for c in groups[0]} == {16} or len(groups[0]) == 2
+
+
+@pytest.mark.xdist_group("stretch3")
+def test_a_task_run_twice_stores_its_cells_once(tmp_path):
+    store = ResultStore(tmp_path)
+    cell = Cell("stretch3", "spacetime-vi", steps=20, study="long")
+    engine = _Engine(store, SerialExecutor(), set(), code_version, 2, log=lambda _: None)
+    engine.run([cell, cell], [], 1)
+    assert engine.tally.ran == 1 and engine.tally.skipped_duplicates == 1
+    assert len(store.table()) == 1
+
+
+@pytest.mark.xdist_group("stretch3")
+def test_a_failing_batch_becomes_failed_rows_and_the_search_goes_on(tmp_path):
+    class Broken(SerialExecutor):
+        def submit(self, payload, tag=None):
+            h = super().submit(payload, tag)
+            h.result, h.error = None, RuntimeError("worker lost")
+            return h
+
+    store = ResultStore(tmp_path)
+
+    def search():
+        (row,) = yield [Cell("stretch3", "spacetime-vi", steps=10, study="s")]
+        assert row["status"] == "failed" and "worker lost" in row["reason"]
+        yield [Cell("stretch3", "spacetime-vi", steps=20, study="s")]
+
+    engine = _Engine(store, Broken(), set(), code_version, 2, log=lambda _: None)
+    engine.run([], [search()], 1)
+    assert len(store.table()) == 2 and (store.table()["status"] == "failed").all()
+
+
+def test_bad_study_scheme_or_case_is_bad_input_naming_the_allowed(tmp_path, capsys):
+    from vibench.cli import main
+
+    for flag, value, allowed in (("--study", "nope", "long"), ("--scheme", "nope", "spacetime-vi"),
+                                 ("--case", "nope", "free-rod-2d")):
+        assert main(["bench", flag, value, "--out", str(tmp_path / "x")]) == 2
+        err = capsys.readouterr().err
+        assert "nope" in err and allowed in err
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.xdist_group("stretch3")
+def test_a_subset_run_adds_rows_and_a_report_rebuilds_byte_for_byte(tmp_path):
+    out = tmp_path / "store"
+    assert bench(out, study_names=["stability"], schemes=["spacetime-vi"], quick=True,
+                 log=lambda _: None) == 0
+    n = len(ResultStore(out).table())
+    assert bench(out, study_names=["stability"], schemes=["symplectic-euler"], quick=True,
+                 log=lambda _: None) == 0
+    table = ResultStore(out).table()
+    assert len(table) == 2 * n and set(table["scheme"]) == {"spacetime-vi", "symplectic-euler"}
+    # every row says which code made it
+    assert table["code_version"].notna().all() and table["provenance"].notna().all()
+    first = (out / "report.md").read_bytes()
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    for name in ("results.jsonl", "provenance.json"):
+        (copy / name).write_bytes((out / name).read_bytes())
+    from vibench.cli import main
+
+    assert main(["report", str(copy)]) == 0
+    assert (copy / "report.md").read_bytes() == first
+
+
+@pytest.mark.xdist_group("stretch3")
+def test_run_with_out_appends_to_a_store_and_never_replaces_it(tmp_path, capsys):
+    from vibench.cli import main
+
+    out = tmp_path / "store"
+    for u0 in ("0.1", "0.2"):
+        assert main(["run", "--case", "stretch3", "--scheme", "spacetime-vi", "--steps", "50",
+                     "--set", f"u0={u0}", "--out", str(out)]) == 0
+    table = ResultStore(out).table()
+    assert len(table) == 2 and table["code_version"].notna().all()
+
+
+def test_nothing_top_level_is_installed_and_a_local_cases_py_is_harmless(tmp_path):
+    (tmp_path / "cases.py").write_text("raise RuntimeError('a user module named cases')\n")
+    (tmp_path / "schemes.py").write_text("raise RuntimeError('a user module named schemes')\n")
+    code = ("import importlib.util, sys; sys.path.remove('') if '' in sys.path else None;"
+            "print(importlib.util.find_spec('schemes'), importlib.util.find_spec('cases'))")
+    done = subprocess.run([sys.executable, "-I", "-c", code], capture_output=True, text=True,
+                          cwd=tmp_path)
+    assert done.stdout.strip() == "None None", done.stdout + done.stderr
+    done = subprocess.run([sys.executable, "-m", "vibench", "list", "--json"], cwd=tmp_path,
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert len(json.loads(done.stdout)["cases"]) >= 8
+
+
+def test_dask_executor_gives_the_serial_rows_and_survives_a_killed_worker(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    from vibench._executors import DaskExecutor
+
+    args = dict(study_names=["stability"], schemes=["spacetime-vi", "diffrax-tsit5"],
+                quick=True, report=False)
+    assert bench(tmp_path / "serial", log=lambda _: None, **args) == 0
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        killed = []
+
+        def log(line):  # once the first row is stored, kill a worker that is mid-batch
+            if line.startswith("[1/") and not killed:
+                busy = [w for w, tasks in client.processing().items() if tasks]
+                if busy:
+                    pid = client.run(os.getpid, workers=busy[:1])[busy[0]]
+                    os.kill(pid, signal.SIGKILL)
+                    killed.append(pid)
+
+        executor = DaskExecutor(cluster.scheduler_address)
+        assert bench(tmp_path / "dask", executor=executor, log=log, **args) == 0
+    assert killed, "no batch was in flight when the first row arrived"
+    timing = {"wall_time_s", "compile_time_s", "provenance"}
+    a = ResultStore(tmp_path / "serial").table().set_index("cell_id").sort_index()
+    b = ResultStore(tmp_path / "dask").table().set_index("cell_id").sort_index()
+    assert list(a.index) == list(b.index)  # every cell once: none lost, none doubled
+    cols = [c for c in a.columns if c not in timing]
+    pd.testing.assert_frame_equal(a[cols], b[cols], check_dtype=False)
+    assert not list((tmp_path / "dask").glob("**/.tmp*"))
+
+
+def test_quick_grid_plans_every_study():
+    plan = make_plan(quick=True)
+    planned = {st.name for st in studies() if st.cells(plan) or st.searches(plan)}
+    assert planned >= {"critical-speed", "long", "spatial", "convergence", "stability",
+                       "flutter", "dt-limit", "section", "scaling", "long-time"}
+
+
+@pytest.mark.xdist_group("stretch3")
+def test_a_failing_case_evaluation_or_reference_is_a_failed_row(monkeypatch):
+    from vibench import _registry
+    from vibench import _runner as runner
+
+    cls = _registry.get("case", "stretch3")
+
+    def broken(self, traj):
+        raise ValueError("no theory here")
+
+    monkeypatch.setattr(cls, "evaluate", broken)
+    row, _ = runner.run_cell(Cell("stretch3", "spacetime-vi", steps=20))
+    assert row["status"] == "failed" and "case evaluation" in row["reason"]
+    assert "no theory here" in row["reason"]
+    monkeypatch.undo()
+
+    def no_reference(case, t_final):
+        raise RuntimeError("reference run failed: diverged")
+
+    monkeypatch.setattr(runner, "reference_solution", no_reference)
+    row, _ = runner.run_cell(Cell("stretch3", "spacetime-vi", steps=20, reference=True))
+    assert row["status"] == "failed" and row["reason"].startswith("reference:")

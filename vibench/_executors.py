@@ -1,0 +1,203 @@
+"""Where a bench's batches run: in this process, on a local process pool, on Dask.
+
+Every executor ships the same thing, ``vibench._worker.run_batch`` applied to a
+JSON string, and gets a JSON string back: cells travel as data, never as
+pickled state.  ``submit`` returns a handle; ``wait`` returns the handles
+that finished, each with its result text or the exception that ended it.
+
+- ``serial``: in the driver's own process (compiled code stays in memory
+  between batches; the tests use it).
+- ``pool``: ``--jobs N`` spawned worker processes (``spawn``: JAX is configured
+  before it is imported, nothing is inherited).  A worker that dies (killed,
+  out of memory) breaks the pool: the pool is rebuilt and the batches that
+  were in flight are resubmitted, up to ``RETRIES`` times each.
+- ``dask``: a Dask distributed scheduler (``--scheduler ADDR``; dask-jobqueue's
+  Slurm or PBS clusters work unchanged).  The scheduler reschedules a task
+  whose worker died; the task keys are unique per submission.
+"""
+
+from __future__ import annotations
+
+import abc
+import concurrent.futures as cf
+import itertools
+import multiprocessing
+from dataclasses import dataclass, field
+from typing import Any
+
+from vibench._interfaces import BadInput
+
+#: resubmissions of a batch whose worker died, before it is reported as failed
+RETRIES = 2
+EXECUTORS = ("serial", "pool", "dask")
+
+
+@dataclass(eq=False)
+class Handle:
+    payload: str
+    tag: Any = None
+    result: str | None = None
+    error: BaseException | None = None
+    tries: int = 0
+    future: Any = field(default=None, repr=False)
+
+    @property
+    def done(self) -> bool:
+        return self.result is not None or self.error is not None
+
+
+class Executor(abc.ABC):
+    name: str
+    #: workers that run batches side by side
+    width: int = 1
+
+    @abc.abstractmethod
+    def submit(self, payload: str, tag: Any = None) -> Handle: ...
+
+    @abc.abstractmethod
+    def wait(self, handles: list[Handle]) -> list[Handle]:
+        """Block until at least one of ``handles`` is done; return the done ones."""
+
+    def close(self) -> None:  # noqa: B027  (most executors hold nothing to close)
+        return None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class SerialExecutor(Executor):
+    name = "serial"
+
+    def submit(self, payload, tag=None):
+        from vibench._worker import run_batch
+
+        h = Handle(payload, tag)
+        try:
+            h.result = run_batch(payload)
+        except Exception as err:
+            h.error = err
+        return h
+
+    def wait(self, handles):
+        return [h for h in handles if h.done]
+
+
+def _pool_init() -> None:
+    from vibench._worker import configure
+
+    configure()
+
+
+class PoolExecutor(Executor):
+    name = "pool"
+
+    def __init__(self, jobs: int):
+        self.width = jobs
+        self._pool = self._new_pool()
+
+    def _new_pool(self):
+        return cf.ProcessPoolExecutor(max_workers=self.width, initializer=_pool_init,
+                                      mp_context=multiprocessing.get_context("spawn"))
+
+    def submit(self, payload, tag=None):
+        h = Handle(payload, tag)
+        self._start(h)
+        return h
+
+    def _start(self, h: Handle) -> None:
+        from vibench._worker import run_batch
+
+        h.tries += 1
+        h.future = self._pool.submit(run_batch, h.payload)
+
+    def wait(self, handles):
+        pending = {h.future: h for h in handles if not h.done}
+        if not pending:
+            return [h for h in handles if h.done]
+        done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+        broken = False
+        for fut in done:
+            h = pending[fut]
+            try:
+                h.result = fut.result()
+            except cf.process.BrokenProcessPool:
+                broken = True
+            except Exception as err:
+                h.error = err
+        if broken:  # a worker died: every batch in flight is lost with the pool
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = self._new_pool()
+            for h in pending.values():
+                if h.done:
+                    continue
+                if h.tries > RETRIES:
+                    h.error = RuntimeError(f"worker died {h.tries} times running this batch "
+                                           "(killed, or out of memory)")
+                else:
+                    self._start(h)
+        return [h for h in handles if h.done]
+
+    def close(self):
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskExecutor(Executor):
+    name = "dask"
+    _ids = itertools.count()
+
+    def __init__(self, scheduler: str):
+        try:
+            from distributed import Client
+        except ImportError as err:
+            raise BadInput("--executor dask needs the 'distributed' package "
+                           "(pip install 'vibench[dask]')") from err
+        try:
+            self._client = Client(scheduler, timeout=30)
+        except OSError as err:
+            raise BadInput(f"cannot reach the Dask scheduler at {scheduler!r}: {err}") from err
+        self.width = max(1, sum(w.get("nthreads", 1) for w in
+                                self._client.scheduler_info()["workers"].values()))
+
+    def submit(self, payload, tag=None):
+        from vibench._worker import run_batch
+
+        h = Handle(payload, tag)
+        h.tries = 1
+        h.future = self._client.submit(run_batch, payload, pure=False,
+                                       key=f"vibench-batch-{next(self._ids)}-{id(h):x}",
+                                       retries=RETRIES)
+        return h
+
+    def wait(self, handles):
+        from distributed import wait
+
+        pending = {h.future: h for h in handles if not h.done}
+        if pending:
+            done = wait(list(pending), return_when="FIRST_COMPLETED").done
+            for fut in done:
+                h = pending[fut]
+                try:
+                    h.result = fut.result()
+                except Exception as err:
+                    h.error = err
+        return [h for h in handles if h.done]
+
+    def close(self):
+        self._client.close()
+
+
+def make_executor(kind: str = "serial", jobs: int = 1, scheduler: str | None = None) -> Executor:
+    if kind not in EXECUTORS:
+        raise BadInput(f"unknown executor {kind!r}; allowed: {', '.join(EXECUTORS)}")
+    if jobs < 1:
+        raise BadInput(f"--jobs must be >= 1; got {jobs}")
+    if kind == "dask":
+        if not scheduler:
+            raise BadInput("--executor dask needs --scheduler ADDR (e.g. tcp://127.0.0.1:8786)")
+        return DaskExecutor(scheduler)
+    if kind == "pool" or jobs > 1:
+        return PoolExecutor(jobs)
+    return SerialExecutor()

@@ -1,0 +1,214 @@
+"""The conformance suite, public: the checks every registered scheme passes on every case.
+
+A scheme's own CI runs them the way scikit-learn's ``parametrize_with_checks``
+runs an estimator's::
+
+    from vibench.conformance import parametrize_with_checks
+
+    @parametrize_with_checks(schemes=["my-scheme"])
+    def test_vibench_conformance(check):
+        check()
+
+or, outside pytest, ``check_scheme("my-scheme")``, which runs them all and
+raises on the first failure.  The checks, per pair of a scheme and a case it
+supports:
+
+- ``row``: a well-formed row on the case's smoke setup, and no recompilation
+  on a second call with another dt and step count;
+- ``temporal_order``: the observed order (least-squares slope over the finest
+  rungs of a dt ladder against a Dopri8 reference) within 0.3 of the declared
+  ``temporal_order``, on cases that declare a ``convergence`` setup (peers,
+  which run their own spatial discretization, are left out);
+- ``conservation``: each conservation property the scheme declares for the
+  model (``conserved(model)``): exact momentum maps to ``10 eps`` per step,
+  and a bounded, non-drifting energy.
+
+A deviation known to the scheme is declared on it, with its reason
+(``AbstractScheme.known_deviations``, keyed by check name); the check then
+asserts what the reason allows and ends in ``KnownDeviation`` (an expected
+failure under pytest) instead of passing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Iterable
+
+import numpy as np
+
+__all__ = ["CHECKS", "Check", "KnownDeviation", "check_scheme", "checks",
+           "parametrize_with_checks"]
+
+EPS = float(np.finfo(float).eps)
+#: frames of the smoke runs: those of the order ladder's runs, so that a case whose
+#: smoke setup is its convergence setup compiles once for both
+SMOKE_FRAMES = 2
+ORDER_TOLERANCE = 0.3
+
+
+class KnownDeviation(Exception):
+    """A check that the scheme declares it does not fully pass (the reason is the message)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Check:
+    name: str
+    scheme: str
+    case: str
+    run: Callable[[str, str], None] = dataclasses.field(repr=False, compare=False)
+
+    @property
+    def id(self) -> str:
+        return f"{self.name}[{self.scheme}-{self.case}]"
+
+    def __call__(self) -> None:
+        self.run(self.scheme, self.case)
+
+
+def _smoke(case: str):
+    from vibench import _registry
+
+    cls = _registry.case_class(case)
+    setup = cls.smoke if cls.smoke is not None else cls.convergence
+    return setup.get("nodes"), tuple(sorted(setup.get("params", {}).items()))
+
+
+def check_row(scheme: str, case: str) -> None:
+    """A well-formed ok row, and a second call with another dt and steps does not recompile."""
+    from vibench import COLUMNS, _registry
+    from vibench._compiled import TRACES
+    from vibench._runner import Cell, run_cell
+
+    nodes, params = _smoke(case)
+    first, hist = run_cell(Cell(case, scheme, nodes=nodes, dt=1e-3, steps=40, params=params,
+                                frames=SMOKE_FRAMES))
+    assert list(first)[: len(COLUMNS)] == list(COLUMNS)
+    assert all(k in COLUMNS or k.startswith("case_") for k in first)
+    assert first["status"] == "ok", first["reason"]
+    assert first["wall_time_s"] > 0 and first["compile_time_s"] >= 0
+    assert first["temporal_order"] == _registry.get("scheme", scheme).temporal_order
+    assert len(hist) >= 2 and "t" in hist
+    traces = dict(TRACES)
+    second, _ = run_cell(Cell(case, scheme, nodes=nodes, dt=5e-4, steps=80, params=params,
+                              frames=SMOKE_FRAMES))
+    assert second["status"] == "ok" and second["compile_time_s"] == 0.0
+    assert dict(TRACES) == traces, "a second call with another dt and step count recompiled"
+
+
+def check_temporal_order(scheme: str, case: str) -> None:
+    from vibench import _registry
+    from vibench._convergence import error_ladder
+
+    cls = _registry.get("scheme", scheme)
+    dts, errors, order = error_ladder(case, scheme)
+    assert np.isfinite(order), f"no rung in the window: errors {errors}"
+    declared = cls.temporal_order
+    reason = cls.known_deviations.get("temporal_order")
+    if reason is not None:
+        assert order >= declared - ORDER_TOLERANCE, reason
+        raise KnownDeviation(f"observed {order:.2f} vs {declared}: {reason}")
+    assert abs(order - declared) <= ORDER_TOLERANCE, (
+        f"observed order {order:.2f}, declared {declared}")
+
+
+def check_conservation(scheme: str, case: str) -> None:
+    from vibench import _registry
+    from vibench._runner import Cell, make_case, run_cell
+
+    conserved = _registry.scheme(scheme).conserved(make_case(case, None, {}).model)
+    # a momentum claim alone needs no long run; the energy test compares 1e3 and 1e4 steps
+    steps = 1000 if "energy_bounded" in conserved else 200
+    row, _ = run_cell(Cell(case, scheme, steps=steps, dt=1e-4, frames=101))
+    assert row["status"] == "ok", row["reason"]
+    # exact momentum maps: round-off per step, accumulated over the steps
+    bound = 10 * EPS * steps
+    for prop, col in (("linear_momentum", "momentum_error"),
+                      ("angular_momentum", "angular_momentum_error"),
+                      ("fluid_momentum", "fluid_momentum_error")):
+        if prop in conserved and row.get(col) is not None:
+            assert row[col] <= bound, f"{col} = {row[col]:.2e} > {bound:.1e}"
+    if "energy_bounded" in conserved:
+        # bounded, not drifting.  Ten times longer, a drift grows the error ten
+        # times; a symplectic scheme's error is dt^p times the change of its
+        # modified energy's correction along the orbit, which on this
+        # large-amplitude (multi-mode) motion is explored slowly, at most
+        # diffusively: below sqrt(10) (measured: 1.1x trapezoidal, 2.3x midpoint)
+        long, _ = run_cell(Cell(case, scheme, steps=10 * steps, dt=1e-4, frames=101))
+        assert long["energy_error"] <= np.sqrt(10.0) * row["energy_error"]
+        assert abs(long["energy_drift"]) <= long["energy_oscillation"]
+
+
+#: the checks by name, in the order they run
+CHECKS: dict[str, Callable[[str, str], None]] = {
+    "row": check_row, "temporal_order": check_temporal_order,
+    "conservation": check_conservation,
+}
+
+
+def _applies(name: str, scheme, case_cls, model) -> bool:
+    if name == "temporal_order":
+        return bool(case_cls.convergence) and not scheme.peer
+    if name == "conservation":
+        return "momentum" in case_cls.diagnostics and bool(scheme.conserved(model))
+    return True
+
+
+def checks(schemes: Iterable[str] | None = None, cases: Iterable[str] | None = None,
+           names: Iterable[str] | None = None) -> list[Check]:
+    """Every check of every (scheme, case) pair the scheme supports, grouped by case."""
+    from vibench import _registry
+    from vibench._runner import make_case
+
+    scheme_cls = _registry.available("scheme")
+    case_cls = _registry.available("case")
+    schemes = sorted(scheme_cls) if schemes is None else list(schemes)
+    cases = sorted(case_cls) if cases is None else list(cases)
+    wanted = list(CHECKS) if names is None else list(names)
+    out = []
+    for name in wanted:
+        for c in cases:
+            inst = make_case(c, None, {})
+            for s in schemes:
+                scheme = _registry.scheme(s)
+                if scheme.supports(inst) and _applies(name, scheme, case_cls[c], inst.model):
+                    out.append(Check(name, s, c, CHECKS[name]))
+    return out
+
+
+def parametrize_with_checks(schemes: Iterable[str] | None = None,
+                            cases: Iterable[str] | None = None,
+                            names: Iterable[str] | None = None):
+    """A pytest ``parametrize`` mark over ``checks(...)``: the test receives one ``check``.
+
+    A check that ends in ``KnownDeviation`` becomes an expected failure; each
+    case's checks share an xdist group (``--dist loadgroup``), so a case's
+    reference, invariants and linear theory compile once per worker.
+    """
+    import pytest
+
+    params = [pytest.param(_xfailing(c), id=c.id, marks=pytest.mark.xdist_group(c.case))
+              for c in checks(schemes, cases, names)]
+    return pytest.mark.parametrize("check", params)
+
+
+def _xfailing(check: Check) -> Check:
+    def run(scheme: str, case: str) -> None:
+        import pytest
+
+        try:
+            check.run(scheme, case)
+        except KnownDeviation as dev:
+            pytest.xfail(str(dev))
+
+    return dataclasses.replace(check, run=run)
+
+
+def check_scheme(scheme: str, cases: Iterable[str] | None = None) -> list[str]:
+    """Run every check of ``scheme``; raise on the first failure, return the known deviations."""
+    deviations = []
+    for check in checks([scheme], cases):
+        try:
+            check()
+        except KnownDeviation as dev:
+            deviations.append(f"{check.id}: {dev}")
+    return deviations

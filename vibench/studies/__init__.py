@@ -1,0 +1,1 @@
+"""The studies of the bench, one module each (entry-point group ``vibench.studies``)."""

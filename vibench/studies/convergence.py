@@ -1,0 +1,106 @@
+"""Study ``convergence``: error against the time step, and against cost, on the free rod.
+
+A ladder of fixed steps for every scheme (up to its declared step budget) and,
+for the adaptive baselines, a ladder of tolerances, each run against a Dopri8
+reference at rtol = atol = 1e-12: the work-precision and order charts.  The
+tolerance ladder is a search: it stops where the next rung would take more
+steps than ``ADAPTIVE_STEPS`` (or the scheme's budget), predicted from the last
+rung by the scheme's declared order (steps ~ tol^(-1 / (p + 1))), so a
+low-order pair is not run to a million steps.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar, final
+
+import pandas as pd
+
+from vibench import _report as rp
+from vibench._report import Heading, Image, Para, Table
+from vibench._runner import Cell
+from vibench._study import AbstractStudy, Plan
+
+CONVERGENCE_COLUMNS = [
+    "scheme", "nodes", "dt", "rtol", "status", "error_vs_reference", "wall_time_s", "num_steps",
+]
+CASE = "free-rod-2d"
+NODES, HORIZON = 32, 0.5
+LADDER = (500, 1000, 2000, 4000, 8000)
+TOLERANCES = (1e-4, 1e-6, 1e-8, 1e-10)
+#: the study reads the final state only: every rung shares one executable per scheme
+FRAMES = 2
+#: the most steps the tolerance search predicts for a rung before it stops
+ADAPTIVE_STEPS = 20_000
+
+
+def order_table(df: pd.DataFrame) -> pd.DataFrame:
+    """Declared order and least-squares observed order per scheme (ok, fixed-step rows)."""
+    from vibench._plotting import convergence_points, ls_slope
+
+    pts = convergence_points(df)
+    out = [{"scheme": s, "declared order": g["temporal_order"].iloc[0],
+            "observed LS slope": ls_slope(g["dt"], g["error_vs_reference"]), "points": len(g)}
+           for s, g in pts.groupby("scheme", sort=True)]
+    return pd.DataFrame(out, columns=["scheme", "declared order", "observed LS slope", "points"])
+
+
+@final
+class Convergence(AbstractStudy):
+    name: ClassVar[str] = "convergence"
+    title: ClassVar[str] = "Convergence and cost on the free rod"
+    question: ClassVar[str] = (
+        "Does each scheme converge at its declared order, and what does an error level cost?")
+    description: ClassVar[str] = "free rod: error against dt and tolerance, observed order"
+    order: ClassVar[int] = 30
+    timing: ClassVar[bool] = True
+
+    def _setup(self, plan: Plan):
+        if plan.quick:
+            return 8, 0.05, LADDER[:2], (1e-4, 1e-8)
+        return NODES, HORIZON, LADDER, TOLERANCES
+
+    def cells(self, plan: Plan) -> list[Cell]:
+        nodes, horizon, ladder, _ = self._setup(plan)
+        repeats = 1 if plan.quick else 2
+        return [Cell(CASE, s.name, nodes=nodes, dt=horizon / k, steps=k, reference=True,
+                     repeats=repeats, study=self.name, frames=FRAMES)
+                for s in plan.supporting(CASE, nodes) for k in ladder
+                if s.within_budget(plan.case(CASE, nodes), k)]
+
+    def searches(self, plan: Plan):
+        nodes, horizon, _, tols = self._setup(plan)
+        case = plan.case(CASE, nodes)
+        return [self._tolerances(s, case, horizon, tols, 1 if plan.quick else 2)
+                for s in plan.supporting(CASE, nodes, where=lambda s: s.adaptive)]
+
+    def _tolerances(self, scheme, case, horizon, tols, repeats):
+        nodes = case.nodes
+        cap = min(ADAPTIVE_STEPS, scheme.step_budget(case) or ADAPTIVE_STEPS)
+        for k, tol in enumerate(tols):
+            (row,) = yield [Cell(CASE, scheme.name, nodes=nodes, dt=horizon / 500, steps=500,
+                                 rtol=tol, atol=tol, reference=True, repeats=repeats,
+                                 study=self.name, frames=FRAMES, max_steps=2 * cap)]
+            taken = row.get("num_steps")
+            if row.get("status") != "ok" or not taken or k + 1 == len(tols):
+                return
+            predicted = taken * (tol / tols[k + 1]) ** (1.0 / (scheme.temporal_order + 1))
+            if predicted > cap:
+                return
+
+    def blocks(self, rows, store):
+        from vibench import _plotting as plots
+
+        return [
+            Heading(f"`{CASE}`", 3),
+            Table(rp.present(rows, CONVERGENCE_COLUMNS)),
+            Image(f"{CASE}-work-precision", f"{CASE}: work-precision",
+                  plots.work_precision(rows, f"{CASE}: work-precision")),
+            Image(f"{CASE}-order", f"{CASE}: error against time step",
+                  plots.order_chart(rows, f"{CASE}: observed order")),
+            Para("Observed order: least-squares slope of log error against log dt "
+                 "(successful fixed-step runs only). The tolerance ladder of an adaptive "
+                 f"scheme stops where its next rung would take more than {ADAPTIVE_STEPS} "
+                 "steps (predicted from its declared order) or its declared step budget."),
+            Table(order_table(rows)),
+            *rp.failure_blocks(rows),
+        ]

@@ -1,0 +1,326 @@
+"""Study ``long-time``: energy and configuration error against wall time over long runs.
+
+A timing study (one cell at a time, the machine to itself).  The stiff free rod
+(EA/EI = GA/EI = 1e4, unstretched start) over 100 periods of its lowest
+free-free bending mode, and the cantilever below flutter (0.8 u_cf, ``TUBE``
+setup) over three periods of its slow mode, each run against a Dopri8
+reference.  Every scheme that runs a case enters: the fixed-step ones over the
+ladder ``STIFF_DTS`` or ``CANTILEVER_DTS`` (rungs past a scheme's stability
+limit are rows that say so), the adaptive ones down the tolerance ladder
+``TOLERANCES`` (a search; each run takes at most ``ADAPTIVE_FACTOR`` times
+the steps of the finest fixed rung); both stop at the scheme's declared step
+budget.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar, final
+
+import pandas as pd
+
+from vibench import _report as rp
+from vibench._report import Heading, Image, Para, Table
+from vibench._runner import Cell
+from vibench._study import AbstractStudy, Plan
+from vibench.studies._common import TUBE, TUBE_NODES, flutter_speed
+
+#: the stiff rod: over 100 periods of the lowest free-free bending mode (omega = 4.7300^2)
+STIFF = (("EA", 1e4), ("GA", 1e4), ("stretch", 0.0))
+STIFF_NODES = 16
+STIFF_DTS = (2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4)
+#: a whole number of the largest step, so that every rung ends at the same time and
+#: shares one reference solution
+STIFF_T = round(100 * 2 * math.pi / 4.730040744862704**2 / STIFF_DTS[0]) * STIFF_DTS[0]
+#: the cantilever below flutter (0.8 u_cf): 3 periods of its slow mode
+CANTILEVER_FACTOR, CANTILEVER_T = 0.8, 2.0
+CANTILEVER_DTS = (4e-3, 1e-3, 2.5e-4, 1e-4)
+TOLERANCES = (1e-5, 1e-6, 1e-7, 1e-8)
+#: the initial step of the adaptive runs
+ADAPTIVE_DT0 = 1e-4
+#: a tenfold tighter tolerance that adds fewer steps than this factor: the run is
+#: stability-bound (its step is set by the stiff modes), and tighter rungs cost the same
+STABILITY_BOUND = 1.2
+#: an adaptive run takes at most this many times the steps of the finest fixed rung
+#: (the same budget for both kinds of run)
+ADAPTIVE_FACTOR = 2
+#: saved frames of every run: the energy measure is their maximum
+FRAMES = 201
+#: the long-time study's accuracy target on the energy measure
+ENERGY_TARGET = 1e-4
+PEER_ENERGY_NOTE = (
+    "The energy of `{peer}` is that of its own discretization (its own rod energy, "
+    "not the model's; see the scheme's docstring), so its energy error measures its "
+    "semi-discrete model as much as its time stepper."
+)
+
+
+def energy_measure(rows: pd.DataFrame) -> str:
+    """The column that measures energy conservation: the balance where the energy is open."""
+    if not rp.has_values(rows, "energy_error") and rp.has_values(rows, "energy_balance_error"):
+        return "energy_balance_error"
+    return "energy_error"
+
+
+def _setting(dt: float, rtol: float) -> str:
+    return f"rtol={rp.fmt_value(rtol)}" if math.isfinite(rtol) else f"dt={rp.fmt_value(dt)}"
+
+
+def _long_time_points(rows: pd.DataFrame, energy_col: str) -> pd.DataFrame:
+    steps = rp.floats(rows, "num_steps")
+    pts = pd.DataFrame({
+        "scheme": rows["scheme"].astype(str) if "scheme" in rows.columns else "?",
+        "dt": rp.floats(rows, "dt"), "rtol": rp.floats(rows, "rtol"),
+        "num_steps": steps.where(steps.notna(), rp.floats(rows, "steps")),
+        "wall_time_s": rp.floats(rows, "wall_time_s"), "energy": rp.floats(rows, energy_col),
+        "error_vs_reference": rp.floats(rows, "error_vs_reference"),
+        "family": rows["family"].astype(str) if "family" in rows.columns else "?",
+        "ok": rows["status"].astype(object).eq("ok") if "status" in rows.columns else False,
+    }, index=rows.index)
+    return pts[pts["scheme"] != "nan"]
+
+
+def equal_accuracy_table(rows: pd.DataFrame, energy_col: str = "energy_error",
+                         target: float = ENERGY_TARGET) -> pd.DataFrame:
+    """Per scheme, the cheapest ok run whose energy measure is at most ``target``.
+
+    A scheme none of whose ok runs reaches the target shows its run with the
+    smallest energy measure instead, marked "not reached" in the ``target`` column;
+    one without an ok run that has an energy measure says so.
+    """
+    cols = ["scheme", "family", "dt or rtol", "num_steps", "wall_time_s", energy_col,
+            "error_vs_reference", "target"]
+    pts = _long_time_points(rows, energy_col)
+    out = []
+    for scheme, g in pts.groupby("scheme", sort=True):
+        ok = g[g["ok"] & g["energy"].notna()]
+        hit = ok[(ok["energy"] <= target) & ok["wall_time_s"].notna()]
+        fam = g["family"].iloc[0]
+        if len(hit):
+            r, note = hit.loc[hit["wall_time_s"].idxmin()], f"reached ({energy_col} <= {target:g})"
+        elif len(ok):
+            r, note = ok.loc[ok["energy"].idxmin()], "not reached: best energy error shown"
+        else:
+            out.append({"scheme": scheme, "family": fam,
+                        "target": "not reached: no ok run with an energy error"})
+            continue
+        out.append({"scheme": scheme, "family": fam, "dt or rtol": _setting(r["dt"], r["rtol"]),
+                    "num_steps": r["num_steps"], "wall_time_s": r["wall_time_s"],
+                    energy_col: r["energy"], "error_vs_reference": r["error_vs_reference"],
+                    "target": note})
+    return pd.DataFrame(out, columns=cols)
+
+
+def _run_text(r: pd.Series, energy_col: str, name: bool = True) -> str:
+    """One row of the equal-accuracy table in words: scheme (setting, wall time, energy)."""
+    what = (f"{r['dt or rtol']}, {rp.fmt_value(r['wall_time_s'])} s, "
+            f"{energy_col} {rp.fmt_value(r[energy_col])}")
+    return f"`{r['scheme']}` ({what})" if name else what
+
+
+def _best_of(table: pd.DataFrame, family: str, reached: bool,
+             energy_col: str) -> pd.Series | None:
+    """The cheapest reached row (or the best-energy unreached row) of a family, else None."""
+    fam = table[table["family"].eq(family)]
+    hit = fam["target"].astype(str).str.startswith("reached")
+    fam = fam[hit] if reached else fam[~hit & fam["dt or rtol"].notna()]
+    vals = pd.to_numeric(fam["wall_time_s" if reached else energy_col], errors="coerce")
+    return None if vals.notna().sum() == 0 else fam.loc[vals.idxmin()]
+
+
+def _equal_dt_text(rows: pd.DataFrame, energy_col: str, peer: str) -> str:
+    """The peer's and the variational schemes' energy measures at the fixed dt they share."""
+    pts = _long_time_points(rows, energy_col)
+    pts = pts[pts["ok"] & pts["rtol"].isna() & pts["energy"].notna() & (pts["dt"] > 0)]
+    mine = pts[pts["scheme"] == peer]
+    var = pts[pts["family"].eq("variational")]
+    parts = []
+    for dt in sorted(mine["dt"].unique(), reverse=True):
+        same = var[(var["dt"] - dt).abs() <= 1e-9 * dt]
+        if same.empty:
+            continue
+        items = [(peer, mine.loc[mine["dt"] == dt, "energy"].min())]
+        items += [(s, g["energy"].min()) for s, g in same.groupby("scheme", sort=True)]
+        parts.append(f"at dt = {rp.fmt_value(dt)}: "
+                     + ", ".join(f"`{s}` {rp.fmt_value(e)}" for s, e in items))
+    if not parts:
+        return "No variational run shares a time step with it."
+    return f"{energy_col} at equal dt, " + "; ".join(parts) + "."
+
+
+def equal_accuracy_summary(rows: pd.DataFrame, energy_col: str = "energy_error",
+                           target: float = ENERGY_TARGET) -> str:
+    """Wall-time ratios at equal accuracy: best variational run over best diffrax run and peer.
+
+    "Best" is the cheapest ok run whose energy measure is at most ``target``
+    (schemes named ``spacetime-vi*`` or ``symplectic-euler*`` are variational,
+    ``diffrax-*`` the baselines).  When the peer never reaches the target, its best
+    energy error is given and, instead of a ratio, its energy measure and the
+    variational schemes' at the fixed steps both ran.
+    """
+    table = equal_accuracy_table(rows, energy_col, target)
+    aim = f"{energy_col} <= {target:g}"
+    var = _best_of(table, "variational", True, energy_col)
+    dfx = _best_of(table, "runge-kutta", True, energy_col)
+    out = []
+    for name, best, family in (("variational", var, "variational"),
+                               ("Runge-Kutta", dfx, "runge-kutta")):
+        if best is None:
+            near = _best_of(table, family, False, energy_col)
+            if near is not None:
+                out.append(f"No {name} scheme reaches {aim} (best: {_run_text(near, energy_col)}).")
+            elif (table["family"] == family).any():
+                out.append(f"No {name} scheme has an ok run with an energy error.")
+            elif len(table):
+                out.append(f"No {name} scheme ran here: no ratio.")
+    if var is not None and dfx is not None:
+        ratio = var["wall_time_s"] / dfx["wall_time_s"] if dfx["wall_time_s"] > 0 else math.nan
+        out.append(f"At {aim}, the cheapest variational run {_run_text(var, energy_col)} "
+                   f"takes {rp.fmt_value(ratio)} times the wall time of the cheapest "
+                   "Runge-Kutta run "
+                   f"{_run_text(dfx, energy_col)}.")
+    for peer in table.loc[table["family"].eq("peer"), "scheme"]:
+        row = table[table["scheme"] == peer].iloc[0]
+        if str(row["target"]).startswith("reached"):
+            if var is None:
+                out.append(f"The peer `{peer}` reaches {aim} "
+                           f"({_run_text(row, energy_col, name=False)}), no variational "
+                           "scheme does.")
+            else:
+                ratio = (var["wall_time_s"] / row["wall_time_s"] if row["wall_time_s"] > 0
+                         else math.nan)
+                out.append(f"Against the peer `{peer}` {_run_text(row, energy_col)}: "
+                           f"ratio {rp.fmt_value(ratio)} (best variational over peer).")
+        elif pd.isna(row["dt or rtol"]):
+            out.append(f"The peer `{peer}` has no ok run with an energy error.")
+        else:
+            out.append(f"The peer `{peer}` never reaches {aim} (best: "
+                       f"{_run_text(row, energy_col, name=False)}); "
+                       + _equal_dt_text(rows, energy_col, peer))
+    return " ".join(out) if out else "No runs to compare."
+
+
+def long_time_blocks(case: str, rows: pd.DataFrame) -> list:
+    """Study `long-time`: energy and trajectory error against wall time, at equal accuracy."""
+    from vibench import _plotting as plots
+
+    energy_col = energy_measure(rows)
+    horizon = rp.unique_text(rows, "t_final")
+    what = ("energy-balance error (`energy_balance_error`; an open system, whose "
+            "`energy_error` does not apply)" if energy_col == "energy_balance_error"
+            else "energy error (`energy_error`)")
+    # per scheme: fixed steps (largest dt first), then adaptive runs (loosest first)
+    runs = rows.assign(_a=rp.floats(rows, "rtol").notna(),
+                       _k=-rp.floats(rows, "rtol").fillna(rp.floats(rows, "dt")))
+    runs = runs.sort_values([c for c in ("scheme", "_a", "_k") if c in runs.columns],
+                            kind="stable")
+    cols = ["scheme", "nodes", "dt", "rtol", "status", "num_steps", "wall_time_s", energy_col,
+            "error_vs_reference"]
+    blocks: list = [
+        Heading(f"`{case}`", 3),
+        Image(f"{rp.slug(case)}-long-time", f"{case}: long-time work-precision",
+              plots.long_time_chart(rows, f"{case}: long-time work-precision", energy_col,
+                                    ENERGY_TARGET)),
+        Para("Every scheme" + (f" to t = {horizon}" if horizon else "") + ": the " + what
+             + " and the error of the configuration at t_final against a Dopri8 reference, "
+             "against wall time (compile excluded); fixed steps solid, adaptive tolerances "
+             f"dashed, the target {ENERGY_TARGET:g} dotted; runs not ok are not drawn."),
+        Para(f"Equal accuracy: per scheme, the cheapest ok run with `{energy_col}` <= "
+             f"{ENERGY_TARGET:g} or, when none reaches it, its run with the smallest "
+             f"`{energy_col}`."),
+        Table(equal_accuracy_table(rows, energy_col, ENERGY_TARGET)),
+        Para(equal_accuracy_summary(rows, energy_col, ENERGY_TARGET)),
+    ]
+    peers = sorted(set(rows.loc[rows["family"].astype(str).eq("peer"), "scheme"].astype(str))) \
+        if "family" in rows.columns else []
+    blocks += [Para(PEER_ENERGY_NOTE.format(peer=p)) for p in peers]
+    return blocks + [Table(rp.present(runs, cols))]
+
+
+def ladder(plan: Plan, study: str, case: str, nodes: int, params, t_final: float,
+           dts) -> list[Cell]:
+    """Every supporting fixed-step scheme over the steps ``dts``, within its budget."""
+    if not plan.has_case(case):
+        return []
+    inst = plan.case(case, nodes, params)
+    out = []
+    for s in plan.supporting(case, nodes, params, where=lambda s: not s.adaptive):
+        for dt in dts:
+            steps = int(round(t_final / dt))
+            if s.within_budget(inst, steps):
+                out.append(Cell(case, s.name, nodes=nodes, dt=dt, steps=steps, params=params,
+                                reference=True, frames=FRAMES, study=study))
+    return out
+
+
+def tolerances(plan: Plan, study: str, case: str, nodes: int, params, t_final: float, tols,
+               max_steps: int, min_steps: int):
+    """Per adaptive scheme, a search down ``tols``: each run takes at most ``max_steps``
+    steps (or the scheme's budget; beyond it the run fails), and the search stops where
+    the next rung would take more, predicted from the last one by the declared order
+    (steps ~ tol^(-1 / (p + 1)))."""
+    if not plan.has_case(case):
+        return []
+    inst = plan.case(case, nodes, params)
+
+    def search(s):
+        budget = s.step_budget(inst)
+        cap = max_steps if budget is None else min(max_steps, budget)
+        last = 0
+        for k, tol in enumerate(tols):
+            (row,) = yield [Cell(case, s.name, nodes=nodes, dt=ADAPTIVE_DT0,
+                                 steps=int(round(t_final / ADAPTIVE_DT0)), params=params,
+                                 rtol=tol, atol=tol, reference=True, frames=FRAMES,
+                                 study=study, max_steps=cap)]
+            taken = row.get("num_steps")
+            if row.get("status") != "ok" or not taken or k + 1 == len(tols):
+                return
+            if taken * (tol / tols[k + 1]) ** (1.0 / (s.temporal_order + 1)) > cap:
+                return
+            if k and taken < STABILITY_BOUND * last:
+                return  # the step is set by stability, not the tolerance: rungs repeat
+            last = taken
+
+    # a scheme whose declared budget is below ADAPTIVE_FACTOR times the coarsest fixed
+    # rung's steps is left out: its runs would stop at the budget, short of any tolerance
+    return [search(s) for s in plan.supporting(case, nodes, params, where=lambda s: s.adaptive)
+            if s.step_budget(inst) is None or s.step_budget(inst) >= ADAPTIVE_FACTOR * min_steps]
+
+
+@final
+class LongTime(AbstractStudy):
+    name: ClassVar[str] = "long-time"
+    title: ClassVar[str] = "Long-time work-precision"
+    question: ClassVar[str] = (
+        "Over long horizons, what does each scheme pay in wall time for a given energy "
+        "error and a given configuration error?")
+    description: ClassVar[str] = "stiff rod and cantilever: error against wall time (timing)"
+    order: ClassVar[int] = 90
+    timing: ClassVar[bool] = True
+
+    def _cases(self, plan: Plan):
+        if plan.quick:  # the rod only, one rung each
+            return [("free-rod-2d", 8, STIFF, STIFF_T / 100, STIFF_DTS[2:3], TOLERANCES[:1])]
+        # tolerances from loose to tight: the first rung of the search is its cheapest
+        out = [("free-rod-2d", STIFF_NODES, STIFF, STIFF_T, STIFF_DTS, TOLERANCES)]
+        if plan.has_case("cantilever-flutter"):
+            u = round(CANTILEVER_FACTOR * flutter_speed(TUBE_NODES), 6)
+            out.append(("cantilever-flutter", TUBE_NODES, TUBE + (("amplitude", 0.05), ("u", u)),
+                        CANTILEVER_T, CANTILEVER_DTS, TOLERANCES[:2]))
+        return out
+
+    def cells(self, plan: Plan) -> list[Cell]:
+        return [c for case, nodes, params, t, dts, _ in self._cases(plan)
+                for c in ladder(plan, self.name, case, nodes, params, t, dts)]
+
+    def searches(self, plan: Plan):
+        return [s for case, nodes, params, t, dts, tols in self._cases(plan)
+                for s in tolerances(plan, self.name, case, nodes, params, t, tols,
+                                    ADAPTIVE_FACTOR * int(round(t / min(dts))),
+                                    int(round(t / max(dts))))]
+
+    def blocks(self, rows, store):
+        blocks: list = []
+        for case, g in rows.groupby(rows["case"].astype(str), sort=True):
+            blocks += long_time_blocks(case, g.reset_index(drop=True))
+        return blocks
