@@ -6,7 +6,8 @@ code, groups the rest into batches that share compiled executables (same
 task, case, scheme and nodes: a dt ladder is one batch, compiled once), and
 runs them on an executor (``vibench._executors``), searches first and the
 costliest batches next.  Studies marked ``timing`` run after all others, one
-batch at a time, with the machine to themselves.  Rows are appended to the
+batch at a time, with the machine to themselves (on the quick grid, a smoke test
+whose timings mean nothing, beside the others).  Rows are appended to the
 store as they arrive; a row for a cell already stored by the same code in this
 run (a task run twice) is skipped.  At the end the store is compacted, its
 views are written and the report is rebuilt.
@@ -255,7 +256,7 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
     for study in chosen:
         for c in study.cells(plan):
             static.setdefault(c.id, c)
-        searches[study.timing] += study.searches(plan)
+        searches[study.timing and not quick] += study.searches(plan)
 
     versions: dict[tuple, str] = {}
 
@@ -265,7 +266,9 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
             versions[key] = code_version(cell)
         return versions[key]
 
-    timing = {s.name for s in chosen if s.timing}
+    # the quick grid is a smoke test and CI's regression gate: its timings mean nothing,
+    # so its timing studies run beside the other cells
+    timing = set() if quick else {s.name for s in chosen if s.timing}
     # the references of the timing studies' runs are solved beside the other cells, so
     # that a timed batch never waits on one (they are kept on disk, not as rows)
     refs = {}

@@ -260,8 +260,10 @@ def report_blocks(store: ResultStore) -> list:
 
     studies = {name: cls() for name, cls in _registry.available("study").items()}
     table = store.table()
+    prov = store.read_provenance()
+    quick = prov.get("grid") == "quick"
     blocks: list = [Heading("vibench report", 1)]
-    blocks += provenance_blocks(store.read_provenance())
+    blocks += provenance_blocks(prov)
     blocks += timing_blocks(table, studies)
     if table.empty:
         return blocks + [Heading("Results"), Para("No results yet.")]
@@ -271,7 +273,10 @@ def report_blocks(store: ResultStore) -> list:
         if rows.empty:
             continue
         blocks += [Heading(f"{study.title} (study `{study.name}`)"), Para(study.question)]
-        if study.timing:
+        if study.timing and quick:
+            blocks.append(Para("A timing study, run on the quick grid beside the other cells: "
+                               "its times are a smoke test, not a measurement."))
+        elif study.timing:
             blocks.append(Para("A timing study: its cells ran one at a time, with the machine "
                                "to themselves."))
         blocks += study.blocks(rows, store)

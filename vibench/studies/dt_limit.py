@@ -26,6 +26,8 @@ STEPS, TRIES, START = 400, 10, 1e-4
 #: the bisection stops when the bracket is this narrow (a ratio)
 RESOLUTION = 2 ** 0.25
 NODES = (TUBE_NODES,)
+#: the quick grid: the flutter study's nodes (the same executables)
+QUICK_NODES = (6,)
 
 
 def largest_stable_table(rows: pd.DataFrame) -> pd.DataFrame:
@@ -76,7 +78,7 @@ class DtLimit(AbstractStudy):
         params = TUBE + (("u", u),)
         tries = 2 if plan.quick else TRIES
         out = []
-        for nodes in NODES:
+        for nodes in QUICK_NODES if plan.quick else NODES:
             case = plan.case(CASE, nodes, params)
             for s in plan.take(CASE, nodes, params):
                 if not s.within_budget(case, STEPS * tries):

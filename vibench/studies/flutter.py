@@ -28,9 +28,9 @@ HORIZON = 1.0
 FACTORS = (0.9, 1.1)
 #: declared order from which one step suffices (the growth-rate error is negligible)
 HIGH_ORDER = 4
-#: saved frames: the growth rate is a least-squares fit over them (and the dt-limit
-#: study saves as many, so that both share one executable per scheme)
-FRAMES = 401
+#: saved frames: the growth rate is a least-squares fit over them; the dt-limit and
+#: long-time studies save as many, so that their cantilever runs share one executable
+FRAMES = 201
 
 
 def _status(value: Any) -> str:

@@ -44,7 +44,8 @@ STABILITY_BOUND = 1.2
 #: an adaptive run takes at most this many times the steps of the finest fixed rung
 #: (the same budget for both kinds of run)
 ADAPTIVE_FACTOR = 2
-#: saved frames of every run: the energy measure is their maximum
+#: saved frames of every run: the energy measure is their maximum (as many as the
+#: flutter study's, so that the cantilever's runs share one executable per scheme)
 FRAMES = 201
 #: the long-time study's accuracy target on the energy measure
 ENERGY_TARGET = 1e-4

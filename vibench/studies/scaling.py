@@ -21,8 +21,8 @@ from vibench.studies._common import budget_steps
 
 CASE = "free-rod-2d"
 NODES = (32, 128, 512)
-#: the quick grid: the convergence study's rod (same executables), and twice its nodes
-QUICK_NODES = (8, 16)
+#: the quick grid: the convergence study's rod (the same executables)
+QUICK_NODES = (8,)
 DT, STEPS = 1e-5, 1000
 #: the table's cost ratios are to this scheme's time per step at this node count
 SCALING_REF_SCHEME, SCALING_REF_NODES = "diffrax-tsit5", 128
