@@ -21,6 +21,9 @@ ENV = {
 #: the test suite on two worker processes (pytest-xdist); a case's conformance tests
 #: share a worker (``--dist loadgroup``), so its compiled code is built once there
 WORKERS = ["-n", "2", "--dist", "loadgroup"]
+#: one BLAS thread per worker: two workers on two cores, each with a thread pool the
+#: size of the machine, spend a third of the linear theory's eigenvalue scans waiting
+ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 #: the quick grid's committed store: CI's regression gate on conservation and accuracy
 BASELINE = os.path.join("reports", "baseline")
 
@@ -30,7 +33,7 @@ def tests(session):
     """The test suite (the conformance run over every registered scheme and case included),
     then the regression gate: the quick grid against the committed baseline store."""
     session.install("-e", ".[test]")
-    session.run("pytest", *WORKERS, *session.posargs, env=ENV)
+    session.run("pytest", *WORKERS, *session.posargs, env=ENV | ONE_THREAD)
     if session.posargs:  # a chosen subset of the tests: no gate
         return
     fresh = os.path.join(session.create_tmp(), "quick")

@@ -22,6 +22,7 @@ import abc
 import concurrent.futures as cf
 import itertools
 import multiprocessing
+import os
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -96,6 +97,11 @@ class PoolExecutor(Executor):
 
     def __init__(self, jobs: int):
         self.width = jobs
+        # the workers share the machine's cores: their BLAS thread pools too (numpy reads
+        # these when a worker imports it; a variable already set is left alone)
+        per = str(max(1, (os.cpu_count() or 1) // jobs))
+        for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(name, per)
         self._pool = self._new_pool()
 
     def _new_pool(self):
