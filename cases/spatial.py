@@ -151,16 +151,14 @@ class _Hose(AbstractCase):
         r[0], rdot[0], omega[0], quat[0] = 0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0)
         return m.state(quat, r, omega, rdot, self.model_params())
 
-    def energy_reference(self) -> float:
-        """Energy of the straight tube at rest with its steady flow (the base state)."""
-        m = self.model
+    def energy_scale(self) -> float:
+        """Kinetic plus elastic energy of the initial perturbation, flow and gravity off."""
+        m, still = self.model, {**self.model_params(), "u": 0.0, "gravity": 0.0}
+        q0, v0 = self.initial_state()
         quat, r = m.straight()
         z = np.zeros((self.nodes, 3))
-        q, v = m.state(quat, r, z, z, self.model_params())
-        from vibench._compiled import jitted
-
-        prm = {k: np.float64(x) for k, x in self.model_params().items()}
-        return float(jitted(m, "energy")(q, v, prm))
+        q, v = m.state(quat, r, z, z, still)
+        return self._energy(q0, v0, still) - self._energy(q, v, still)
 
     @functools.cached_property
     def spectrum(self):
@@ -340,11 +338,21 @@ class FluidRing(AbstractCase):
         # the circulation enters through the label rates, not a prescribed inflow (u = 0)
         return {**self._base_params(), "volume": self._volume}
 
-    def initial_state(self):
+    def energy_scale(self) -> float:
+        """Kinetic (spin) plus elastic energy of the initial state with the circulation
+        stopped, relative to the undeformed ring at rest (its natural shape)."""
+        prm, still = self.model_params(), self.initial_state(circulation=False)
+        circle = FluidRing(self.nodes, **{**self.params, "amplitude": 0.0})
+        quat, r = circle._shape()
+        z = np.zeros((self.nodes, 3))
+        q, v = self.model.state(quat, r, z, z, prm)
+        return self._energy(*still, prm) - self._energy(q, v, prm)
+
+    def initial_state(self, circulation: bool = True):
         quat, r = self._shape()
         w = np.ones(self.nodes)
         r = r - (w[:, None] * r).sum(0) / w.sum()
         axis = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
         omega, rdot = _rigid_velocity(quat, r, np.zeros(3), self.params["spin"] * axis)
-        flux = self.params["u"] / np.sqrt(self.params["beta"])
+        flux = self.params["u"] / np.sqrt(self.params["beta"]) if circulation else 0.0
         return self.model.state(quat, r, omega, rdot, self.model_params(), label_rate=-flux)

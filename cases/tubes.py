@@ -79,14 +79,12 @@ class _TubeCase(AbstractCase):
         g[:, 0] = np.arctan(np.gradient(y, s, edge_order=2))
         return m.state(g, np.zeros_like(g), self.model_params())
 
-    def energy_reference(self) -> float:
-        """Energy of the straight tube at rest with its steady flow (the base state)."""
-        m = self.model
-        q, v = m.state(m.straight(), np.zeros((self.nodes, 3)), self.model_params())
-        from vibench._compiled import jitted
-
-        prm = {k: np.float64(x) for k, x in self.model_params().items()}
-        return float(jitted(m, "energy")(q, v, prm))
+    def energy_scale(self) -> float:
+        """Kinetic plus elastic energy of the initial perturbation, the flow stopped (u = 0)."""
+        m, still = self.model, {**self.model_params(), "u": 0.0}
+        q0, v0 = self.initial_state()
+        q, v = m.state(m.straight(), np.zeros((self.nodes, 3)), still)
+        return self._energy(q0, v0, still) - self._energy(q, v, still)
 
     @functools.cached_property
     def spectrum(self):

@@ -237,6 +237,21 @@ def test_nothing_top_level_is_installed_and_a_local_cases_py_is_harmless(tmp_pat
     assert len(json.loads(done.stdout)["cases"]) >= 8
 
 
+def test_the_persistent_compilation_cache_stores_and_serves_executables(tmp_path):
+    # the bench's workers, the gate and a second run share compiled code only if
+    # JAX can write and read the cache (its bounded cache needs a file lock)
+    code = ("import vibench._jax, jax, jax.numpy as jnp;"
+            "print(float(jax.jit(lambda x: jnp.sin(x) * 3.0)(1.0)))")
+    env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
+    env["VIBENCH_JAX_CACHE"] = str(tmp_path / "cache")
+    for _ in range(2):
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              env=env)
+        assert done.returncode == 0, done.stderr
+        assert "compilation cache" not in done.stderr, done.stderr
+    assert any((tmp_path / "cache").iterdir())
+
+
 def test_dask_executor_gives_the_serial_rows_and_survives_a_killed_worker(tmp_path):
     distributed = pytest.importorskip("distributed")
     from vibench._executors import DaskExecutor

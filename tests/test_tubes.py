@@ -154,6 +154,23 @@ def test_growth_rate_has_the_right_sign_either_side_of_flutter(scheme):
         assert abs(measured / theory - 1) < 1e-2
 
 
+def test_the_energy_scale_is_definite_and_independent_of_the_flow():
+    # E(0) - E_base, with the flow's indefinite terms, vanishes near u = 2.731 at
+    # this setup; the perturbation's energy with the flow stopped does not
+    from vibench.studies._common import TUBE
+
+    scales = [CantileverFlutter(12, **dict(TUBE), amplitude=0.05, u=u).energy_scale()
+              for u in (0.0, 2.0, 2.5, 2.731, 3.0, 3.5)]
+    assert scales[0] > 0
+    assert np.allclose(scales, scales[0], rtol=1e-12, atol=0)
+    # at rest, deflected (y = a s^2 over x = s, so also stretched): the scale is the
+    # elastic energy 1/2 int (EI kappa^2 + EA eps^2) ds, to the 12 nodes' accuracy
+    a, s = 0.05, np.linspace(0.0, 1.0, 20_001)
+    kappa, eps = 2 * a / (1 + 4 * a**2 * s**2), np.sqrt(1 + 4 * a**2 * s**2) - 1
+    elastic = np.trapezoid(0.5 * kappa**2 + 0.5 * dict(TUBE)["EA"] * eps**2, s)
+    assert abs(scales[0] / elastic - 1) < 0.02
+
+
 def test_the_copied_references_equal_the_shared_file():
     import pandas as pd
 

@@ -399,9 +399,24 @@ class AbstractCase(abc.ABC):
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Initial (q, v) as float64 arrays."""
 
-    def energy_reference(self) -> float | None:
-        """Energy of the case's base state (None: 0); errors are relative to E(0) - this."""
+    def energy_scale(self) -> float | None:
+        """The positive energy that energy errors are relative to (None: ``|E(0)|``).
+
+        A case whose energy holds more than its motion (a steady flow, a
+        circulation, gravity) returns the kinetic plus elastic energy of its
+        initial perturbation with those switched off, relative to its base state
+        at rest: positive definite about the base, where ``E(0) - E_base`` (with
+        the flow's indefinite gyroscopic and centrifugal terms) can pass through
+        zero.
+        """
         return None
+
+    def _energy(self, q, v, params: dict[str, float]) -> float:
+        """The model's energy at ``(q, v)`` and the given parameters (compiled once)."""
+        from vibench._compiled import jitted
+
+        prm = {k: np.float64(x) for k, x in params.items()}
+        return float(jitted(self.model, "energy")(q, v, prm))
 
     def evaluate(self, traj: Trajectory) -> dict[str, Any]:
         """Case-specific columns (keys start with 'case_'); default none."""

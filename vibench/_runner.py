@@ -184,10 +184,10 @@ def diagnostics(case: AbstractCase, traj: Trajectory,
     hist.update(case.history(traj))
     inv = traj.invariants if traj.invariants is not None else _invariants(case, traj)
     energy = inv["energy"]
-    base = case.energy_reference()
-    # relative to the energy the run adds to its base state (for a tube: the
-    # steady flow's energy is a constant that would make any error look small)
-    scale = abs(energy[0] - base) if base is not None else abs(energy[0])
+    # relative to a definite size of the motion (AbstractCase.energy_scale): for a
+    # tube, not E(0) - E_base, which the flow's indefinite terms can bring to zero
+    scale = case.energy_scale()
+    scale = abs(energy[0]) if scale is None else scale
     if dt is None:
         dt = float(traj.t[1] - traj.t[0]) if len(traj.t) > 1 else 1.0
     if "energy" in case.diagnostics:

@@ -30,10 +30,13 @@ COLUMNS: dict[str, str] = {
     "wall_time_s": "run time without compilation (minimum over repeats)",
     "compile_time_s": "tracing + compilation time of the first call",
     "repeats": "number of timed runs behind wall_time_s",
-    "energy_error": "max_t |E(t) - E(0)| / |E(0)| (closed systems)",
+    "energy_error": "max_t |E(t) - E(0)| / E_s (closed systems); E_s, the energy scale: "
+                    "|E(0)| for a rod, and for a case with flow, circulation or gravity "
+                    "the kinetic plus elastic energy of its initial perturbation with "
+                    "those switched off (AbstractCase.energy_scale), positive definite",
     "energy_drift": "least-squares slope of the relative energy error, times the horizon",
     "energy_oscillation": "spread of the relative energy error left after removing the drift",
-    "energy_balance_error": "max_t |E(t) - E(0) - int P dt| / energy scale (open systems)",
+    "energy_balance_error": "max_t |E(t) - E(0) - int P dt| / E_s (open systems)",
     "momentum_error": "max_t |P(t) - P(0)| / scale, linear momentum (free systems)",
     "angular_momentum_error": "max_t |J(t) - J(0)| / scale, angular momentum (free systems)",
     "fluid_momentum_error": "max_t |P_f(t) - P_f(0)| / scale, the fluid's momentum sum p_psi "
@@ -53,8 +56,8 @@ COLUMNS: dict[str, str] = {
 
 HISTORY_COLUMNS: dict[str, str] = {
     "t": "time",
-    "energy_error": "(E(t) - E(0)) / |E(0)|, signed",
-    "energy_balance_error": "(E(t) - E(0) - int P dt) / energy scale, signed",
+    "energy_error": "(E(t) - E(0)) / E_s, signed (E_s: see the energy_error column)",
+    "energy_balance_error": "(E(t) - E(0) - int P dt) / E_s, signed",
     "momentum_error": "|P(t) - P(0)| / scale",
     "angular_momentum_error": "|J(t) - J(0)| / scale",
     "fluid_momentum_error": "|P_f(t) - P_f(0)| / scale",

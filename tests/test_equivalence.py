@@ -1,0 +1,57 @@
+"""Where two variational schemes are one (physics.md, "the families and where they coincide").
+
+For a separable Lagrangian ``L(q, v) = T(v) - V(q)`` the trapezoidal
+(spacetime-vi) and symplectic-Euler discrete Lagrangians differ by
+``N(q0, q1) = dt/2 (V(q0) - V(q1))``, a discrete null Lagrangian: the discrete
+Euler-Lagrange equations are the same, the Legendre maps differ by
+``dt/2 grad V(q0)``.  Symplectic Euler started from the momentum
+``p0 - dt/2 dL/dq(q0)`` (with ``p0`` the trapezoidal scheme's) therefore walks
+through the trapezoidal scheme's configurations; only round-off tells them
+apart.  Where the Lagrangian is not separable (the fluid's gyroscopic term of
+the tubes) the two are different schemes, and the same construction gives
+configurations that differ at the size of the step's own error.
+"""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from vibench import _registry
+from vibench._runner import make_case
+from vibench.studies._common import TUBE
+
+STEPS = 2000
+
+
+def _paired_runs(name, nodes, dt, params=None):
+    """spacetime-vi from the case's state, symplectic-euler from the shifted momentum."""
+    case = make_case(name, nodes, params or {})
+    model = case.model
+    prm = {k: jnp.asarray(v, jnp.float64) for k, v in case.model_params().items()}
+    q0, v0 = (jnp.asarray(a, jnp.float64) for a in case.initial_state())
+    p0 = model.momentum(q0, v0, prm)
+    dldq = model.q_gradient(lambda q: model.lagrangian(q, v0, prm), q0)
+    p_se = p0 - 0.5 * dt * dldq
+    v_se = np.asarray(model.velocity(q0, p_se, prm))
+    shifted = make_case(name, nodes, params or {})
+    shifted.initial_state = lambda: (np.asarray(q0), v_se)
+    trap = _registry.scheme("spacetime-vi").solve(case, dt, STEPS, frames=STEPS + 1)
+    euler = _registry.scheme("symplectic-euler").solve(shifted, dt, STEPS, frames=STEPS + 1)
+    assert trap.status == euler.status == "ok", (trap.reason, euler.reason)
+    size = np.max(np.abs(trap.q))
+    return np.max(np.abs(trap.q - euler.q)) / size
+
+
+@pytest.mark.parametrize("name, dt", [("free-rod-2d", 2e-4), ("free-rod-3d", 2e-4)])
+def test_symplectic_euler_is_the_trapezoidal_scheme_on_a_separable_rod(name, dt):
+    # the same map up to round-off, accumulated over the steps: 1e-12 is about
+    # two eps per step over 2000 steps (the bound of an identity, not of a run)
+    diff = _paired_runs(name, None, dt)
+    assert diff <= 1e-12, diff
+
+
+def test_symplectic_euler_differs_from_the_trapezoidal_scheme_with_a_fluid():
+    # the cantilever: the fluid's gyroscopic term rho Q u gamma . Gamma is not
+    # separable, the two discrete Lagrangians do not differ by a null Lagrangian
+    diff = _paired_runs("cantilever-flutter", 8, 2e-4, {**dict(TUBE), "u": 4.0})
+    assert diff >= 1e-8, diff
