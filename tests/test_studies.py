@@ -362,13 +362,14 @@ def _speed_store(path):
 
 def test_report_scaling_and_long_time_sections(tmp_path):
     written = write_report(_speed_store(tmp_path / "out").out_dir)
-    assert {"figures/free-rod-2d-scaling.png", "figures/free-rod-2d-long-time.png",
-            "figures/cantilever-flutter-long-time.png"} <= set(written)
+    assert {"figures/free-rod-2d-scaling.png", "figures/free-rod-2d-32-long-time.png",
+            "figures/cantilever-flutter-32-long-time.png"} <= set(written)
     md = written["report.md"].read_text(encoding="utf-8")
     scaling = md.split("(study `scaling`)")[1].split("\n## ")[0]
     long_time = md.split("(study `long-time`)")[1].split("\n## ")[0]
-    rod = long_time.split("### `free-rod-2d`")[1]
-    cant = long_time.split("### `cantilever-flutter`")[1].split("### `free-rod-2d`")[0]
+    rod = long_time.split("### `free-rod-2d`, 32 nodes")[1]
+    cant = long_time.split("### `cantilever-flutter`, 32 nodes")[1].split("### `free-rod")[0]
+    summary = md.split("## Summary")[1].split("\n## ")[0]
     assert md.index("(study `long`)") < md.index("(study `scaling`)") < md.index(
         "(study `long-time`)")
     assert "compile time is excluded" in scaling.lower()
@@ -377,8 +378,13 @@ def test_report_scaling_and_long_time_sections(tmp_path):
     assert "A timing study" in scaling and "A timing study" in long_time
     assert "The energy of `pyelastica-verlet` is that of its own discretization" in rod
     assert "pyelastica-verlet" not in cant
-    assert "`energy_balance_error` <= 0.0001" in cant and "| energy_balance_error |" in cant
-    assert "takes 0.375 times the wall time" in cant
+    assert "| energy balance | `spacetime-vi` |" in cant and "| energy_balance_error |" in cant
+    # at 1e-3: spacetime-vi's cheapest run is below it (<= 1 s); Tsit5's front crosses
+    # it between its runs (1 s, 2e-3) and (4 s, 5e-5): 4^(ln 2 / ln 40) = 1.30 s
+    assert ("| cantilever-flutter, 32 nodes | energy balance (`energy_balance_error`) | "
+            "0.001 | `spacetime-vi` <= 1 s | `diffrax-tsit5` 1.3 s | ~0.771 | variational |"
+            in summary), summary
+    assert md.index("## Summary") < md.index("## Provenance")
 
 
 def test_report_without_new_studies_has_no_sections(tmp_path):
@@ -402,7 +408,7 @@ def test_report_new_studies_all_failed_or_partial(tmp_path):
     md = written["report.md"].read_text(encoding="utf-8")
     assert "No successful runs with a wall time." in md
     assert "figures/free-rod-2d-scaling.png" not in written
-    assert "No variational scheme has an ok run with an energy error." in md
+    assert "| 0.001 | not reached | not reached | — | neither |" in md
     assert "figures/cantilever-flutter-long-time.png" in written
 
 

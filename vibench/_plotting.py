@@ -268,6 +268,37 @@ def long_time_chart(df: pd.DataFrame, title: str | None = None,
     return _finish(fig, axes, title)
 
 
+def axes_chart(df: pd.DataFrame, axes: list[tuple[str, str]], title: str | None = None,
+               targets: tuple[float, ...] = ()) -> Figure:
+    """One panel per accuracy axis ``(column, what)``: its error against wall time (log-log).
+
+    The series are those of :func:`work_precision` (fixed steps solid, adaptive
+    dashed, runs not ok left out and noted); dotted lines mark ``targets``.  An
+    error of exactly 0 is drawn at 1e-17.
+    """
+    n = max(1, len(axes))
+    fig, panels = _new_figure(ncols=n, width=min(4.2 * n + 2.0, 18.0), height=4.0)
+    bad = int((~_is_ok(df)).sum()) if len(df) else 0
+    for ax, (col, what) in zip(panels, axes, strict=False):
+        if not _precision_series(ax, df, col, floor=_FLOOR, failed="note"):
+            _note(ax, "no successful runs with this measure and a time")
+            ax.set_xlim(1e-3, 1e1)
+            ax.set_ylim(1e-12, 1e0)
+        for t in targets:
+            ax.axhline(t, ls=":", lw=1.0, color="0.35")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall time [s]")
+        ax.set_ylabel(col)
+        ax.set_title(what, fontsize="medium")
+    if bad:
+        panels[0].text(0.02, 0.02, f"{bad} run{'s' if bad > 1 else ''} not ok: not drawn",
+                       transform=panels[0].transAxes, ha="left", va="bottom",
+                       fontsize="small", color="0.4")
+    _merged_legend(panels)
+    return _finish(fig, panels, title)
+
+
 def per_step_time(df: pd.DataFrame) -> pd.Series:
     """``wall_time_s`` per step taken: over ``num_steps``, else over ``steps``."""
     steps = _num(df, "num_steps")

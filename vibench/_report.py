@@ -263,11 +263,15 @@ def report_blocks(store: ResultStore) -> list:
     prov = store.read_provenance()
     quick = prov.get("grid") == "quick"
     blocks: list = [Heading("vibench report", 1)]
+    if table.empty:
+        return blocks + provenance_blocks(prov) + [Heading("Results"), Para("No results yet.")]
+    ordered = sorted(studies.values(), key=lambda s: (s.order, s.name))
+    summary = [b for study in ordered if not rows_of(table, study.name).empty
+               for b in study.summary(rows_of(table, study.name), store)]
+    if summary:
+        blocks += [Heading("Summary"), *summary]
     blocks += provenance_blocks(prov)
     blocks += timing_blocks(table, studies)
-    if table.empty:
-        return blocks + [Heading("Results"), Para("No results yet.")]
-    ordered = sorted(studies.values(), key=lambda s: (s.order, s.name))
     for study in ordered:
         rows = rows_of(table, study.name)
         if rows.empty:

@@ -122,6 +122,11 @@ class AbstractStudy(abc.ABC):
     def blocks(self, rows: pd.DataFrame, store: ResultStore) -> list:
         """The report section's blocks from this study's rows (no heading, no question)."""
 
+    def summary(self, rows: pd.DataFrame, store: ResultStore) -> list:
+        """Blocks for the report's opening summary (default: none): the verdicts the
+        study's rows support, written from them."""
+        return []
+
 
 def check_names(kind: str, requested: Iterable[str] | None) -> list[str] | None:
     """``requested`` names of a kind, all registered; BadInput names the allowed ones."""

@@ -20,6 +20,7 @@ from typing import ClassVar, final
 import pandas as pd
 
 from vibench import _report as rp
+from vibench import _verdict as verdict
 from vibench._report import Heading, Image, Para, Table
 from vibench._runner import Cell
 from vibench._study import AbstractStudy, Plan
@@ -32,10 +33,17 @@ STIFF_DTS = (2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4)
 #: a whole number of the largest step, so that every rung ends at the same time and
 #: shares one reference solution
 STIFF_T = round(100 * 2 * math.pi / 4.730040744862704**2 / STIFF_DTS[0]) * STIFF_DTS[0]
+#: the stiff rod at 64 nodes, where the axial CFL limit binds (h / c_axial = 1.6e-4):
+#: over ten periods of its lowest mode
+STIFF64_NODES = 64
+STIFF64_DTS = (1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5)
+STIFF64_T = round(10 * 2 * math.pi / 4.730040744862704**2 / STIFF64_DTS[0]) * STIFF64_DTS[0]
 #: the cantilever below flutter (0.8 u_cf): 3 periods of its slow mode
 CANTILEVER_FACTOR, CANTILEVER_T = 0.8, 2.0
 CANTILEVER_DTS = (4e-3, 1e-3, 2.5e-4, 1e-4)
-TOLERANCES = (1e-5, 1e-6, 1e-7, 1e-8)
+#: loose to tight, from above the verdicts' loosest target (1e-3) so that each front can
+#: bracket it; a search stops where tightening no longer adds steps (stability-bound)
+TOLERANCES = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
 #: the initial step of the adaptive runs
 ADAPTIVE_DT0 = 1e-4
 #: a tenfold tighter tolerance that adds fewer steps than this factor: the run is
@@ -49,6 +57,14 @@ ADAPTIVE_FACTOR = 2
 FRAMES = 201
 #: the long-time study's accuracy target on the energy measure
 ENERGY_TARGET = 1e-4
+EQUIVALENCE_NOTE = (
+    "Where two schemes coincide: on the free rods (a separable Lagrangian) "
+    "`symplectic-euler` and `spacetime-vi` have the same discrete Euler-Lagrange "
+    "equations (their discrete Lagrangians differ by a null Lagrangian); started from "
+    "the momentum p0 - dt/2 dL/dq(q0), `symplectic-euler` takes `spacetime-vi`'s "
+    "configurations to 1e-12 (tests/test_equivalence.py), so its first order and "
+    "larger energy error on the rods are those of its start-up and staggered momentum. "
+    "On the tubes (the fluid's gyroscopic term) they are different schemes.")
 PEER_ENERGY_NOTE = (
     "The energy of `{peer}` is that of its own discretization (its own rod energy, "
     "not the model's; see the scheme's docstring), so its energy error measures its "
@@ -217,24 +233,30 @@ def long_time_blocks(case: str, rows: pd.DataFrame) -> list:
                             kind="stable")
     cols = ["scheme", "nodes", "dt", "rtol", "status", "num_steps", "wall_time_s", energy_col,
             "error_vs_reference"]
+    axes = verdict.axes_of(rows)
+    nodes = rp.unique_text(rows, "nodes")
+    title = f"{case}: work-precision" + (f", {nodes} nodes" if nodes else "") + (
+        f", t = {horizon}" if horizon else "")
     blocks: list = [
-        Heading(f"`{case}`", 3),
-        Image(f"{rp.slug(case)}-long-time", f"{case}: long-time work-precision",
-              plots.long_time_chart(rows, f"{case}: long-time work-precision", energy_col,
-                                    ENERGY_TARGET)),
-        Para("Every scheme" + (f" to t = {horizon}" if horizon else "") + ": the " + what
-             + " and the error of the configuration at t_final against a Dopri8 reference, "
-             "against wall time (compile excluded); fixed steps solid, adaptive tolerances "
-             f"dashed, the target {ENERGY_TARGET:g} dotted; runs not ok are not drawn."),
-        Para(f"Equal accuracy: per scheme, the cheapest ok run with `{energy_col}` <= "
-             f"{ENERGY_TARGET:g} or, when none reaches it, its run with the smallest "
-             f"`{energy_col}`."),
-        Table(equal_accuracy_table(rows, energy_col, ENERGY_TARGET)),
-        Para(equal_accuracy_summary(rows, energy_col, ENERGY_TARGET)),
+        Heading(f"`{case}`" + (f", {nodes} nodes" if nodes else ""), 3),
+        Image(rp.slug(case) + (f"-{nodes}" if nodes else "") + "-long-time", title,
+              plots.axes_chart(rows, axes, title, verdict.TARGETS)),
+        Para("Every scheme" + (f" to t = {horizon}" if horizon else "") + ": each accuracy "
+             "axis the case has (the " + what + ", the error of the configuration at "
+             "t_final against a Dopri8 reference at rtol = atol = 1e-12, and the "
+             "invariants) against wall time, compile excluded; fixed steps solid, adaptive "
+             "tolerances dashed, the targets "
+             + " and ".join(f"{t:g}" for t in verdict.TARGETS) + " dotted."),
+        Para("Equal accuracy, per axis and target: the wall time at which each scheme's "
+             "front (its runs that no cheaper run beats) reaches the target, interpolated "
+             "in log-log between the two runs either side of it; '<=' where its cheapest "
+             "run is already below the target, 'not reached' where no run is."),
+        Table(verdict.scheme_cost_table(rows)),
     ]
     peers = sorted(set(rows.loc[rows["family"].astype(str).eq("peer"), "scheme"].astype(str))) \
         if "family" in rows.columns else []
-    blocks += [Para(PEER_ENERGY_NOTE.format(peer=p)) for p in peers]
+    blocks += [Para(PEER_ENERGY_NOTE.format(peer=p) + " " + _equal_dt_text(rows, energy_col, p))
+               for p in peers]
     return blocks + [Table(rp.present(runs, cols))]
 
 
@@ -288,6 +310,12 @@ def tolerances(plan: Plan, study: str, case: str, nodes: int, params, t_final: f
             if s.step_budget(inst) is None or s.step_budget(inst) >= ADAPTIVE_FACTOR * min_steps]
 
 
+def _by_setup(rows: pd.DataFrame):
+    """The rows per (case, nodes): one work-precision set each."""
+    return rows.groupby([rows["case"].astype(str), rp.floats(rows, "nodes").astype("Int64")],
+                        sort=True, dropna=False)
+
+
 @final
 class LongTime(AbstractStudy):
     name: ClassVar[str] = "long-time"
@@ -301,13 +329,14 @@ class LongTime(AbstractStudy):
 
     def _cases(self, plan: Plan):
         if plan.quick:  # the rod only, one rung each
-            return [("free-rod-2d", 8, STIFF, STIFF_T / 100, STIFF_DTS[2:3], TOLERANCES[:1])]
+            return [("free-rod-2d", 8, STIFF, STIFF_T / 100, STIFF_DTS[2:3], TOLERANCES[2:3])]
         # tolerances from loose to tight: the first rung of the search is its cheapest
-        out = [("free-rod-2d", STIFF_NODES, STIFF, STIFF_T, STIFF_DTS, TOLERANCES)]
+        out = [("free-rod-2d", STIFF_NODES, STIFF, STIFF_T, STIFF_DTS, TOLERANCES),
+               ("free-rod-2d", STIFF64_NODES, STIFF, STIFF64_T, STIFF64_DTS, TOLERANCES)]
         if plan.has_case("cantilever-flutter"):
             u = round(CANTILEVER_FACTOR * flutter_speed(TUBE_NODES), 6)
             out.append(("cantilever-flutter", TUBE_NODES, TUBE + (("amplitude", 0.05), ("u", u)),
-                        CANTILEVER_T, CANTILEVER_DTS, TOLERANCES[:2]))
+                        CANTILEVER_T, CANTILEVER_DTS, TOLERANCES[:4]))
         return out
 
     def cells(self, plan: Plan) -> list[Cell]:
@@ -322,6 +351,25 @@ class LongTime(AbstractStudy):
 
     def blocks(self, rows, store):
         blocks: list = []
-        for case, g in rows.groupby(rows["case"].astype(str), sort=True):
+        for (case, _), g in _by_setup(rows):
             blocks += long_time_blocks(case, g.reset_index(drop=True))
         return blocks
+
+    def summary(self, rows, store):
+        table = [r for (case, nodes), g in _by_setup(rows)
+                 for r in verdict.verdict_rows(case + ("" if pd.isna(nodes) else
+                                                      f", {nodes} nodes"),
+                                               g.reset_index(drop=True))]
+        if not table:
+            return []
+        return [
+            Para("Which family is cheaper at equal accuracy, per case, accuracy axis and "
+                 "target, from the long-time work-precision runs (the `long-time` study): the "
+                 "cheapest variational and the cheapest Runge-Kutta scheme, each at the wall "
+                 "time where its front of runs reaches the target (interpolated between "
+                 "rungs; '<=' where its cheapest run is already below it), and the ratio "
+                 "of the two (below 1: the variational scheme is cheaper; '~': a ratio of "
+                 "upper bounds)."),
+            Table(pd.DataFrame(table)),
+            Para(EQUIVALENCE_NOTE),
+        ]

@@ -1,0 +1,57 @@
+"""Equal-accuracy verdicts: fronts, interpolated costs, and the verdict rows."""
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from vibench import _verdict as vd
+
+
+def test_the_front_keeps_runs_no_cheaper_run_beats():
+    wall = np.array([1.0, 2.0, 3.0, 4.0, np.nan])
+    err = np.array([1e-2, 3e-2, 1e-4, 1e-3, 1e-9])
+    assert list(vd.front(wall, err)) == [0, 2]
+
+
+def test_cost_is_exact_on_a_power_law_front():
+    # error = wall^-2: the wall time for 1e-6 is 1e3, between the rungs 1e2 and 1e4
+    wall = np.array([1.0, 1e2, 1e4])
+    c = vd.cost_at(wall, wall**-2.0, 1e-6, ["a", "b", "c"])
+    assert math.isclose(c.wall, 1e3, rel_tol=1e-12) and not c.bound
+    assert c.setting == "between b and c"
+
+
+def test_cost_is_a_bound_below_the_front_and_none_above_it():
+    wall, err = np.array([1.0, 2.0]), np.array([1e-5, 1e-7])
+    assert vd.cost_at(wall, err, 1e-3) == vd.Cost(1.0, bound=True, setting="")
+    assert vd.cost_at(wall, err, 1e-9).wall is None
+    assert vd.cost_at(wall, np.array([0.0, 0.0]), 1e-9).wall == 1.0  # exact zeros reach it
+
+
+def _rows():
+    out = []
+    for scheme, family, base in (("vi", "variational", 1e-2), ("rk", "runge-kutta", 1e-1)):
+        for k, wall in enumerate((0.1, 1.0, 10.0)):
+            out.append({"scheme": scheme, "family": family, "status": "ok", "dt": 10.0**-k,
+                        "rtol": None, "wall_time_s": wall, "energy_error": base * wall**-2,
+                        "error_vs_reference": None})
+    out.append({"scheme": "rk", "family": "runge-kutta", "status": "unstable", "dt": 1.0,
+                "rtol": None, "wall_time_s": 0.01, "energy_error": 1e-12,
+                "error_vs_reference": None})
+    return pd.DataFrame(out)
+
+
+def test_verdict_rows_interpolate_each_family_and_ignore_runs_not_ok():
+    rows = vd.verdict_rows("c", _rows(), targets=(1e-3,))
+    assert [r["axis"] for r in rows] == ["energy (`energy_error`)"]  # no configuration values
+    (row,) = rows
+    # vi: 1e-2 w^-2 = 1e-3 at w = sqrt(10); rk: 1e-1 w^-2 = 1e-3 at w = 10
+    assert row["time ratio (var / RK)"] == vd_fmt(math.sqrt(10) / 10)
+    assert row["cheaper"] == "variational"
+
+
+def vd_fmt(x):
+    from vibench._report import fmt_value
+
+    return fmt_value(x)

@@ -1,0 +1,173 @@
+"""Equal-accuracy verdicts: the wall time each scheme needs for a target error, on every axis.
+
+A scheme's runs of one case (a ladder of steps or tolerances) are points
+``(wall_time_s, error)``.  Its *front* is the set of runs that no cheaper run
+beats (each more accurate than every cheaper one).  Its *cost at a target*
+is read off the front: the wall time where the front crosses the target,
+interpolated linearly in ``log(wall)`` against ``log(error)`` between the two
+runs either side of it; a front that is below the target already at its
+cheapest run has that run's wall time as an upper bound ("<="); one that never
+reaches the target has no cost ("not reached").  The verdict compares the
+cheapest scheme of each family at each target; a ratio above 1 means the
+variational family needs more time than the Runge-Kutta one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+#: the two accuracy targets of the verdicts
+TARGETS = (1e-3, 1e-6)
+
+#: the accuracy axes, in the order the verdicts list them: (column, what it measures)
+AXES = (
+    ("energy_error", "energy"),
+    ("energy_balance_error", "energy balance"),
+    ("error_vs_reference", "configuration"),
+    ("momentum_error", "linear momentum"),
+    ("angular_momentum_error", "angular momentum"),
+    ("fluid_momentum_error", "fluid momentum"),
+    ("volume_error", "volume"),
+    ("rotation_drift", "rotation drift"),
+)
+
+
+@dataclass(frozen=True)
+class Cost:
+    """The wall time a scheme needs for a target: ``bound`` when its cheapest run already
+    beats the target (then the time is an upper bound), ``None`` wall when not reached."""
+
+    wall: float | None
+    bound: bool = False
+    setting: str = ""
+
+    def text(self) -> str:
+        if self.wall is None:
+            return "not reached"
+        from vibench._report import fmt_value
+
+        return ("<= " if self.bound else "") + f"{fmt_value(self.wall)} s"
+
+
+def front(wall: np.ndarray, error: np.ndarray) -> np.ndarray:
+    """Indices of the runs on the front, cheapest first (errors strictly falling)."""
+    wall, error = np.asarray(wall, float), np.asarray(error, float)
+    ok = np.nonzero(np.isfinite(wall) & np.isfinite(error) & (wall > 0))[0]
+    out: list[int] = []
+    best = math.inf
+    for i in ok[np.lexsort((error[ok], wall[ok]))]:
+        if error[i] < best:
+            out.append(int(i))
+            best = error[i]
+    return np.asarray(out, int)
+
+
+def cost_at(wall, error, target: float, settings=None) -> Cost:
+    """The wall time at which the front of ``(wall, error)`` reaches ``target``."""
+    wall, error = np.asarray(wall, float), np.asarray(error, float)
+    idx = front(wall, error)
+    names = list(settings) if settings is not None else [""] * len(wall)
+    if not len(idx):
+        return Cost(None)
+    w, e = wall[idx], np.maximum(error[idx], np.finfo(float).tiny)
+    hit = np.nonzero(e <= target)[0]
+    if not len(hit):
+        return Cost(None)
+    k = int(hit[0])
+    if k == 0:
+        return Cost(float(w[0]), bound=True, setting=names[idx[0]])
+    # between run k-1 (above the target) and run k (at or below it)
+    t = (math.log(target) - math.log(e[k - 1])) / (math.log(e[k]) - math.log(e[k - 1]))
+    lw = math.log(w[k - 1]) + t * (math.log(w[k]) - math.log(w[k - 1]))
+    return Cost(math.exp(lw), setting=f"between {names[idx[k - 1]]} and {names[idx[k]]}")
+
+
+def setting_of(row: pd.Series) -> str:
+    from vibench._report import fmt_value
+
+    rtol = pd.to_numeric(pd.Series([row.get("rtol")]), errors="coerce").iloc[0]
+    if pd.notna(rtol):
+        return f"rtol={fmt_value(rtol)}"
+    return f"dt={fmt_value(row.get('dt'))}"
+
+
+def axes_of(rows: pd.DataFrame) -> list[tuple[str, str]]:
+    """The accuracy axes on which ``rows`` have values."""
+    out = []
+    for col, what in AXES:
+        if col in rows.columns and pd.to_numeric(rows[col], errors="coerce").notna().any():
+            out.append((col, what))
+    return out
+
+
+def costs(rows: pd.DataFrame, col: str, target: float) -> pd.DataFrame:
+    """Per scheme: its family and its cost at ``target`` on axis ``col`` (ok runs only)."""
+    ok = rows[rows["status"].astype(str).eq("ok")] if "status" in rows.columns else rows
+    out = []
+    for scheme, g in ok.groupby(ok["scheme"].astype(str), sort=True):
+        wall = pd.to_numeric(g["wall_time_s"], errors="coerce").to_numpy()
+        err = pd.to_numeric(g[col], errors="coerce").to_numpy()
+        c = cost_at(wall, err, target, [setting_of(r) for _, r in g.iterrows()])
+        out.append({"scheme": scheme, "family": str(g["family"].iloc[0]) if "family" in g
+                    else "?", "cost": c})
+    return pd.DataFrame(out, columns=["scheme", "family", "cost"])
+
+
+def _cheapest(table: pd.DataFrame, family: str) -> tuple[str, Cost] | None:
+    fam = table[table["family"].eq(family)]
+    reached = [(s, c) for s, c in zip(fam["scheme"], fam["cost"], strict=True)
+               if c.wall is not None]
+    if not reached:
+        return None
+    return min(reached, key=lambda sc: sc[1].wall)
+
+
+def verdict_rows(case: str, rows: pd.DataFrame, targets=TARGETS) -> list[dict]:
+    """One row per (axis, target): the cheapest variational and Runge-Kutta schemes,
+    their costs, the ratio of the two and which family wins."""
+    from vibench._report import fmt_value
+
+    out = []
+    for col, what in axes_of(rows):
+        for target in targets:
+            table = costs(rows, col, target)
+            var, rk = _cheapest(table, "variational"), _cheapest(table, "runge-kutta")
+            row = {"case": case, "axis": f"{what} (`{col}`)", "target": f"{target:g}",
+                   "variational": "not reached" if var is None
+                   else f"`{var[0]}` {var[1].text()}",
+                   "runge-kutta": "not reached" if rk is None
+                   else f"`{rk[0]}` {rk[1].text()}"}
+            if var is not None and rk is not None:
+                ratio = var[1].wall / rk[1].wall
+                bounded = var[1].bound or rk[1].bound
+                winner = "variational" if ratio < 1 else "runge-kutta"
+                row["time ratio (var / RK)"] = ("~" if bounded else "") + fmt_value(ratio)
+                row["cheaper"] = winner + (" (upper bounds: both below the target at "
+                                           "their cheapest run)" if var[1].bound and
+                                           rk[1].bound else "")
+            else:
+                row["time ratio (var / RK)"] = "—"
+                row["cheaper"] = ("variational only" if var is not None else
+                                  "runge-kutta only" if rk is not None else "neither")
+            out.append(row)
+    return out
+
+
+def scheme_cost_table(rows: pd.DataFrame, targets=TARGETS) -> pd.DataFrame:
+    """Per scheme and axis: the cost at each target (the detail behind the verdict)."""
+    out = []
+    for col, what in axes_of(rows):
+        per = {t: costs(rows, col, t).set_index("scheme") for t in targets}
+        for scheme in per[targets[0]].index:
+            entry = {"axis": what, "scheme": f"`{scheme}`",
+                     "family": per[targets[0]].loc[scheme, "family"]}
+            for t in targets:
+                c = per[t].loc[scheme, "cost"]
+                entry[f"cost at {t:g}"] = c.text()
+                entry[f"runs at {t:g}"] = c.setting or "—"
+            out.append(entry)
+    return pd.DataFrame(out)
