@@ -155,7 +155,7 @@ def test_order_chart_slopes_and_declared_lines():
     declared = [ln for ln in ax.get_lines() if ln.get_label() == "_declared"]
     assert len(declared) == len(SCHEMES)
     assert [ln.get_label() for ln in data] == [
-        "diffrax-tsit5: slope 5.00", "spacetime-vi: slope 2.00", "declared order"]
+        "diffrax-tsit5: order 5.00", "spacetime-vi: order 2.00", "declared order"]
     assert declared[0].get_linestyle() == "--"
 
 

@@ -8,6 +8,7 @@ import pytest
 
 from vibench._report import markdown_table, write_report
 from vibench._results import ResultStore, cell_id
+from vibench._runner import Cell, run_cell
 from vibench.studies.critical_speed import critical_speed_table
 from vibench.studies.dt_limit import largest_stable_table
 from vibench.studies.flutter import apparent_critical_speed, growth_rate_table
@@ -483,3 +484,31 @@ def test_report_spatial_studies(tmp_path):
     # the cross-check is one section, after the whirl
     assert md.count("(study `in-plane`)") == 1
     assert md.index("(study `in-plane`)") > md.index("(study `whirl`)")
+
+
+def test_the_rods_stable_step_follows_its_explicit_limit_as_stiffness_grows():
+    # spacetime-vi is Stoermer-Verlet on the rod: stable below 2 / omega_max of the
+    # linearization, unstable above it (the motion is mildly nonlinear: 10 % margins)
+    from vibench.studies.dt_limit import ROD_CASE, ROD_NODES, STEPS, rod_limits, rod_params
+
+    for stiffness in (1e3, 1e5):
+        limit = rod_limits(stiffness)["2 / omega_max"]
+        assert abs(limit / rod_limits(stiffness)["h / c_axial"] - 1) < 0.05
+        for factor, status in ((0.9, "ok"), (1.1, "unstable")):
+            row, _ = run_cell(Cell(ROD_CASE, "spacetime-vi", nodes=ROD_NODES,
+                                   dt=factor * limit, steps=STEPS, frames=201,
+                                   params=rod_params(stiffness)))
+            assert row["status"] == status, (stiffness, factor, row["reason"])
+
+
+def test_stiffness_table_has_each_scheme_and_the_two_limits():
+    from vibench.studies.dt_limit import stiffness_table
+
+    rows = pd.DataFrame([
+        {"scheme": "spacetime-vi", "nodes": 16, "dt": dt, "status": st,
+         "params": json.dumps({"EA": ea, "GA": ea})}
+        for ea in (1e2, 1e4) for dt, st in ((1e-4, "ok"), (2e-4, "ok"), (4e-4, "unstable"))])
+    table = stiffness_table(rows)
+    assert list(table["scheme"]) == ["spacetime-vi", "(h / c_axial)", "(2 / omega_max)"]
+    assert list(table.columns) == ["scheme", "EA=100", "EA=10000"]
+    assert table.iloc[0, 1] == 2e-4

@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 
 from vibench._interfaces import BadInput
-from vibench._metrics import observed_order
+from vibench._metrics import windowed_order
 from vibench._results import ResultStore
 
 INVARIANTS = ("momentum_error", "angular_momentum_error", "fluid_momentum_error",
@@ -118,9 +118,11 @@ def _orders(old: pd.DataFrame, new: pd.DataFrame) -> list[dict]:
         if g["dt"].nunique() < 3:
             continue
         h = new.loc[g.index]
-        p_old = observed_order(g["dt"].to_numpy(float), g["error_vs_reference"].to_numpy(float))
-        p_new = observed_order(h["dt"].to_numpy(float),
-                               pd.to_numeric(h["error_vs_reference"]).to_numpy(float))
+        # the observed order over the asymptotic window (the report's and the tests' rule)
+        p_old = windowed_order(g["dt"].to_numpy(float),
+                               g["error_vs_reference"].to_numpy(float))[0]
+        p_new = windowed_order(h["dt"].to_numpy(float),
+                               pd.to_numeric(h["error_vs_reference"]).to_numpy(float))[0]
         if not np.isfinite(p_old):
             continue
         bad = not np.isfinite(p_new) or p_new < p_old - ORDER_DROP

@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from vibench._metrics import observed_order
+from vibench._metrics import ORDER_POINTS as POINTS
+from vibench._metrics import ORDER_WINDOW as WINDOW
+from vibench._metrics import windowed_order
 from vibench._runner import Cell, make_case, run_cell
 
-WINDOW = (1e-10, 1e-2)
-POINTS = 4
+__all__ = ["POINTS", "WINDOW", "error_ladder"]
 
 
 def error_ladder(case: str, scheme: str, rungs: int = 24, start: int = 4):
@@ -37,5 +38,4 @@ def error_ladder(case: str, scheme: str, rungs: int = 24, start: int = 4):
         if err is not None and err < WINDOW[0]:
             break
     dts, errors = np.array(dts), np.array(errors)
-    inside = np.nonzero((errors >= WINDOW[0]) & (errors <= WINDOW[1]))[0][-POINTS:]
-    return dts, errors, observed_order(dts[inside], errors[inside])
+    return dts, errors, windowed_order(dts, errors)[0]

@@ -62,6 +62,25 @@ def observed_order(dts, errors) -> float:
     return float(np.polyfit(np.log(dts[keep]), np.log(errors[keep]), 1)[0])
 
 
+#: the asymptotic window of an observed order: errors inside it (clear of the reference's
+#: accuracy, rtol = atol = 1e-12, and of accumulated round-off; below the pre-asymptotic
+#: regime), and of those the ``ORDER_POINTS`` finest rungs
+ORDER_WINDOW = (1e-10, 1e-2)
+ORDER_POINTS = 4
+
+
+def windowed_order(dts, errors) -> tuple[float, int]:
+    """``(order, points)``: the least-squares slope of log(error) against log(dt) over the
+    ``ORDER_POINTS`` finest rungs whose error lies in ``ORDER_WINDOW`` (the rule of the
+    conformance suite and of the report alike)."""
+    dts, errors = np.asarray(dts, float), np.asarray(errors, float)
+    keep = np.isfinite(errors) & np.isfinite(dts) & (dts > 0)
+    keep &= (errors >= ORDER_WINDOW[0]) & (errors <= ORDER_WINDOW[1])
+    idx = np.nonzero(keep)[0]
+    idx = idx[np.argsort(dts[idx])][:ORDER_POINTS]  # the finest rungs
+    return observed_order(dts[idx], errors[idx]), int(len(idx))
+
+
 def prony_rates(t: np.ndarray, y: np.ndarray, order: int = 2, floor: float = 1e-6) -> np.ndarray:
     """Continuous-time exponents of ``y(t) = sum_k c_k exp(s_k t)`` from uniform samples.
 

@@ -513,8 +513,10 @@ def order_chart(df: pd.DataFrame, title: str | None = None) -> Figure:
     for scheme, g in pts.groupby("scheme", sort=True):
         x, y = g["dt"].to_numpy(), g["error_vs_reference"].to_numpy()
         color = scheme_color(scheme)
+        from vibench._metrics import windowed_order
+
         ax.plot(x, y, marker=scheme_marker(scheme), color=color,
-                label=f"{scheme}: slope {ls_slope(x, y):.2f}")
+                label=f"{scheme}: order {windowed_order(x, y)[0]:.2f}")
         p = g["temporal_order"].dropna()
         if len(p) and np.unique(x).size >= 2:
             _declared_line(ax, x, y, float(p.iloc[0]), color)
@@ -645,6 +647,36 @@ def dt_limit_chart(df: pd.DataFrame, title: str | None = None) -> Figure:
     ax.set_yscale("log")
     _node_axis(ax, pts["nodes"], "nodes")
     ax.set_ylabel("time step dt")
+    _legend(ax)
+    return _finish(fig, [ax], title)
+
+
+def dt_stiffness_chart(df: pd.DataFrame, table: pd.DataFrame,
+                       title: str | None = None) -> Figure:
+    """Largest stable dt against stiffness per scheme (log-log), with the limits of the
+    linear theory from ``table``'s rows named ``(...)`` (dashed)."""
+    fig, (ax,) = _new_figure()
+    cols = [c for c in table.columns if str(c).startswith("EA=")]
+    ea = np.array([float(c[3:]) for c in cols])
+    drew = False
+    for _, row in table.iterrows():
+        name = str(row["scheme"])
+        y = pd.to_numeric(row[cols], errors="coerce").to_numpy(float)
+        if name.startswith("("):
+            ax.plot(ea, y, ls="--", color="0.3" if "omega" in name else "0.6", lw=1.2,
+                    label=name.strip("()"))
+            continue
+        good = np.isfinite(y)
+        if good.any():
+            ax.plot(ea[good], y[good], color=scheme_color(name), marker=scheme_marker(name),
+                    label=name)
+            drew = True
+    if not drew:
+        _note(ax, "no stable tries")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("EA = GA")
+    ax.set_ylabel("largest stable dt")
     _legend(ax)
     return _finish(fig, [ax], title)
 

@@ -34,14 +34,19 @@ ADAPTIVE_STEPS = 20_000
 
 
 def order_table(df: pd.DataFrame) -> pd.DataFrame:
-    """Declared order and least-squares observed order per scheme (ok, fixed-step rows)."""
-    from vibench._plotting import convergence_points, ls_slope
+    """Declared and observed order per scheme (ok, fixed-step rows), the observed order over
+    the asymptotic window (``vibench._metrics.windowed_order``)."""
+    from vibench._metrics import windowed_order
+    from vibench._plotting import convergence_points
 
     pts = convergence_points(df)
-    out = [{"scheme": s, "declared order": g["temporal_order"].iloc[0],
-            "observed LS slope": ls_slope(g["dt"], g["error_vs_reference"]), "points": len(g)}
-           for s, g in pts.groupby("scheme", sort=True)]
-    return pd.DataFrame(out, columns=["scheme", "declared order", "observed LS slope", "points"])
+    out = []
+    for s, g in pts.groupby("scheme", sort=True):
+        order, used = windowed_order(g["dt"], g["error_vs_reference"])
+        out.append({"scheme": s, "declared order": g["temporal_order"].iloc[0],
+                    "observed order": order, "rungs in window": used, "rungs": len(g)})
+    return pd.DataFrame(out, columns=["scheme", "declared order", "observed order",
+                                      "rungs in window", "rungs"])
 
 
 @final
@@ -97,8 +102,10 @@ class Convergence(AbstractStudy):
                   plots.work_precision(rows, f"{CASE}: work-precision")),
             Image(f"{CASE}-order", f"{CASE}: error against time step",
                   plots.order_chart(rows, f"{CASE}: observed order")),
-            Para("Observed order: least-squares slope of log error against log dt "
-                 "(successful fixed-step runs only). The tolerance ladder of an adaptive "
+            Para("Observed order: least-squares slope of log error against log dt over "
+                 "the asymptotic window, the four finest successful fixed-step rungs whose "
+                 "error lies in [1e-10, 1e-2] (clear of the reference's accuracy and of "
+                 "round-off; the conformance suite's rule). The tolerance ladder of an adaptive "
                  f"scheme stops where its next rung would take more than {ADAPTIVE_STEPS} "
                  "steps (predicted from its declared order) or its declared step budget."),
             Table(order_table(rows)),

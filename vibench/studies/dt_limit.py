@@ -2,16 +2,23 @@
 
 Each scheme's search doubles dt from 1e-4 until a try is unstable, then
 bisects geometrically to a factor 2^(1/4); a try is stable when ``STEPS``
-steps of the cantilever (``TUBE`` setup, half its critical speed) stay finite
-and below the runner's blow-up bound.  Every try is a stored row with its
-status; the searches of all schemes run side by side.  A scheme whose declared
-step budget is below the search's steps in all is left out.
+steps stay finite and below the runner's blow-up bound.  Every try is a
+stored row with its status; the searches of all schemes run side by side.  A
+scheme whose declared step budget is below the search's steps in all is left
+out.  Two settings: the cantilever (``TUBE`` setup, half its critical speed),
+and, on the default grid, the free rod as its axial and shear stiffness grow
+(``EA = GA`` from 1e2 to 1e6 at ``ROD_NODES``), against the two limits of the
+linear theory: ``h / c_axial`` (``c_axial = sqrt(EA / rhoA)``) and ``2 /
+omega_max``, the explicit (Stoermer-Verlet) limit of the rod's linearization
+about the straight state (its highest frequency, from the mass and stiffness
+matrices of the model itself).
 """
 
 from __future__ import annotations
 
 from typing import ClassVar, final
 
+import numpy as np
 import pandas as pd
 
 from vibench import _report as rp
@@ -28,6 +35,54 @@ RESOLUTION = 2 ** 0.25
 NODES = (TUBE_NODES,)
 #: the quick grid: the flutter study's nodes (the same executables)
 QUICK_NODES = (6,)
+
+
+#: the free rod against its stiffness: EA = GA over ``STIFFNESSES`` at ``ROD_NODES``
+ROD_CASE, ROD_NODES = "free-rod-2d", 16
+STIFFNESSES = (1e2, 1e3, 1e4, 1e5, 1e6)
+
+
+def rod_params(stiffness: float) -> tuple:
+    return (("EA", stiffness), ("GA", stiffness), ("stretch", 0.0))
+
+
+def rod_limits(stiffness: float, nodes: int = ROD_NODES) -> dict[str, float]:
+    """``h / c_axial`` and ``2 / omega_max`` of the rod's linearization at ``stiffness``."""
+    import jax
+    import jax.numpy as jnp
+    import scipy.linalg
+
+    from vibench._runner import make_case
+
+    case = make_case(ROD_CASE, nodes, dict(rod_params(stiffness)))
+    m, prm = case.model, {k: jnp.float64(v) for k, v in case.model_params().items()}
+    h = prm["length"] / (nodes - 1)
+    q = jnp.column_stack([jnp.zeros(nodes), jnp.linspace(0.0, prm["length"], nodes),
+                          jnp.zeros(nodes)]).reshape(-1)
+    zero = jnp.zeros_like(q)
+    stiff = np.asarray(jax.hessian(lambda x: -m.lagrangian(x, zero, prm))(q))
+    mass = np.asarray(m.mass_matrix(q, prm))
+    omega2 = scipy.linalg.eigh(stiff, mass, eigvals_only=True)
+    return {"h / c_axial": float(h / np.sqrt(prm["EA"] / prm["rhoA"])),
+            "2 / omega_max": float(2.0 / np.sqrt(np.max(omega2)))}
+
+
+def stiffness_table(rows: pd.DataFrame) -> pd.DataFrame:
+    """Largest stable dt per scheme (rows) and stiffness (columns), and the two limits."""
+    from vibench._plotting import dt_tries
+
+    pts = dt_tries(rows).assign(EA=[rp.param(p, "EA") for p in rows.loc[
+        dt_tries(rows).index, "params"]] if len(rows) else [])
+    if pts.empty:
+        return pd.DataFrame(columns=["scheme"])
+    best = pts.assign(dt=pts["dt"].where(pts["ok"])).groupby(["scheme", "EA"])["dt"].max()
+    wide = best.unstack("EA")
+    wide.columns = [f"EA={rp.fmt_value(c)}" for c in wide.columns]
+    out = wide.reset_index()
+    for name in ("h / c_axial", "2 / omega_max"):
+        out.loc[len(out)] = [f"({name})"] + [rod_limits(float(c[3:]))[name]
+                                            for c in wide.columns]
+    return out
 
 
 def largest_stable_table(rows: pd.DataFrame) -> pd.DataFrame:
@@ -89,16 +144,49 @@ class DtLimit(AbstractStudy):
                                 params=params, study=self.name)
 
                 out.append(bisect(cell_at, tries))
+        if plan.quick or not plan.has_case(ROD_CASE):
+            return out
+        for stiffness in STIFFNESSES:
+            params = rod_params(stiffness)
+            case = plan.case(ROD_CASE, ROD_NODES, params)
+            for s in plan.supporting(ROD_CASE, ROD_NODES, params):
+                if not s.within_budget(case, STEPS * TRIES):
+                    continue
+
+                def rod_at(dt, s=s, params=params):
+                    return Cell(ROD_CASE, s.name, nodes=ROD_NODES, dt=dt, steps=STEPS,
+                                frames=FRAMES, params=params, study=self.name)
+
+                out.append(bisect(rod_at, TRIES))
         return out
 
     def blocks(self, rows, store):
         from vibench import _plotting as plots
 
-        return [
-            Image(f"{CASE}-dt-limit", f"{CASE}: dt-stability map",
-                  plots.dt_limit_chart(rows, f"{CASE}: dt-stability map")),
-            Para(f"Largest stable dt found by bisection ({STEPS} steps per try, to a factor "
-                 f"{RESOLUTION:.3f}), per scheme and number of nodes (unstable and failed tries "
-                 "are part of the bisection, shown hollow above)."),
-            Table(largest_stable_table(rows)),
-        ]
+        cant = rows[rows["case"].astype(str).eq(CASE)]
+        rod = rows[rows["case"].astype(str).eq(ROD_CASE)]
+        out: list = []
+        if len(cant):
+            out += [
+                Image(f"{CASE}-dt-limit", f"{CASE}: dt-stability map",
+                      plots.dt_limit_chart(cant, f"{CASE}: dt-stability map")),
+                Para(f"Largest stable dt found by bisection ({STEPS} steps per try, to a "
+                     f"factor {RESOLUTION:.3f}), per scheme and number of nodes (unstable and "
+                     "failed tries are part of the bisection, shown hollow above)."),
+                Table(largest_stable_table(cant)),
+            ]
+        if len(rod):
+            table = stiffness_table(rod)
+            title = f"{ROD_CASE}, {ROD_NODES} nodes: largest stable dt against EA = GA"
+            out += [
+                Image(f"{ROD_CASE}-dt-stiffness", title,
+                      plots.dt_stiffness_chart(rod, table, title)),
+                Para(f"The free rod ({ROD_NODES} nodes, EA = GA, unstretched start): the "
+                     f"largest stable dt by the same bisection ({STEPS} steps per try, to a "
+                     f"factor {RESOLUTION:.3f}), against the limits of the linear theory, "
+                     "h / c_axial and 2 / omega_max (the explicit limit of the linearization "
+                     "about the straight rod; dashed). A scheme that stays stable at every try "
+                     "has its largest try shown: a lower bound."),
+                Table(table),
+            ]
+        return out
