@@ -291,6 +291,21 @@ def test_quick_grid_plans_every_study():
                        "flutter", "dt-limit", "section", "scaling", "long-time"}
 
 
+@pytest.mark.parametrize("quick", [True, False])
+def test_every_planned_cell_is_valid_input_for_its_case(quick):
+    # the cells known up front and the first of every search, on both grids
+    from vibench._runner import make_case
+
+    plan = make_plan(quick=quick)
+    for st in studies():
+        cells = list(st.cells(plan))
+        for search in st.searches(plan):
+            cells += next(search)
+            search.close()
+        for c in cells:
+            make_case(c.case, c.nodes, dict(c.params))  # BadInput on a foreign parameter
+
+
 @pytest.mark.xdist_group("stretch3")
 def test_a_failing_case_evaluation_or_reference_is_a_failed_row(monkeypatch):
     from vibench import _registry

@@ -139,7 +139,7 @@ class DtLimit(AbstractStudy):
                 if not s.within_budget(case, STEPS * tries):
                     continue
 
-                def cell_at(dt, s=s, nodes=nodes):
+                def cell_at(dt, s=s, nodes=nodes, params=params):
                     return Cell(CASE, s.name, nodes=nodes, dt=dt, steps=STEPS, frames=FRAMES,
                                 params=params, study=self.name)
 
