@@ -74,8 +74,9 @@ def test_report_contents(store):
     assert md.index("(study `long`)") < md.index("(study `convergence`)") < md.index(
         "(study `stability`)")
     assert "which schemes keep energy, momentum and volume bounded" in md
-    # observed-order table: declared 2, slope of dt**2 is 2
-    assert "| spacetime-vi | 2 | 2 | 3 |" in md
+    # observed-order table: declared 2, the slope of dt**2 is 2, over the two rungs in
+    # the window [1e-10, 1e-2] (0.1**2 is just above it) of three
+    assert "| spacetime-vi | 2 | 2 | 2 | 3 |" in md
     # stability: relative difference |1.02 r - r| / |r| = 0.02
     assert "| 0.5 | trivial | 0 | -0.5 | diffrax-tsit5 | -0.51 | 0.02 |" in md
     assert "| — |" in md  # missing metrics show a dash
