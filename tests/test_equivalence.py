@@ -18,12 +18,13 @@ import pytest
 
 from vibench import _registry
 from vibench._runner import make_case
-from vibench.studies._common import TUBE
 
-STEPS = 2000
+#: the conformance suite's conservation runs (dt 1e-4, 1000 steps, 101 frames) and smoke
+#: runs (dt 1e-3, 40 steps, 2 frames): the same executables, compiled once between them
+STEPS, FRAMES = 1000, 101
 
 
-def _paired_runs(name, nodes, dt, params=None):
+def _paired_runs(name, nodes, dt, params=None, steps=STEPS, frames=FRAMES):
     """spacetime-vi from the case's state, symplectic-euler from the shifted momentum."""
     case = make_case(name, nodes, params or {})
     model = case.model
@@ -35,23 +36,27 @@ def _paired_runs(name, nodes, dt, params=None):
     v_se = np.asarray(model.velocity(q0, p_se, prm))
     shifted = make_case(name, nodes, params or {})
     shifted.initial_state = lambda: (np.asarray(q0), v_se)
-    trap = _registry.scheme("spacetime-vi").solve(case, dt, STEPS, frames=STEPS + 1)
-    euler = _registry.scheme("symplectic-euler").solve(shifted, dt, STEPS, frames=STEPS + 1)
+    trap = _registry.scheme("spacetime-vi").solve(case, dt, steps, frames=frames)
+    euler = _registry.scheme("symplectic-euler").solve(shifted, dt, steps, frames=frames)
     assert trap.status == euler.status == "ok", (trap.reason, euler.reason)
     size = np.max(np.abs(trap.q))
     return np.max(np.abs(trap.q - euler.q)) / size
 
 
-@pytest.mark.parametrize("name, dt", [("free-rod-2d", 2e-4), ("free-rod-3d", 2e-4)])
-def test_symplectic_euler_is_the_trapezoidal_scheme_on_a_separable_rod(name, dt):
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xdist_group(n))
+                                  for n in ("free-rod-2d", "free-rod-3d")])
+def test_symplectic_euler_is_the_trapezoidal_scheme_on_a_separable_rod(name):
     # the same map up to round-off, accumulated over the steps: 1e-12 is about
-    # two eps per step over 2000 steps (the bound of an identity, not of a run)
-    diff = _paired_runs(name, None, dt)
+    # four eps per step over 1000 steps (the bound of an identity, not of a run)
+    diff = _paired_runs(name, None, 1e-4)
     assert diff <= 1e-12, diff
 
 
+@pytest.mark.xdist_group("cantilever-flutter")
 def test_symplectic_euler_differs_from_the_trapezoidal_scheme_with_a_fluid():
     # the cantilever: the fluid's gyroscopic term rho Q u gamma . Gamma is not
     # separable, the two discrete Lagrangians do not differ by a null Lagrangian
-    diff = _paired_runs("cantilever-flutter", 8, 2e-4, {**dict(TUBE), "u": 4.0})
+    smoke = make_case("cantilever-flutter", None, {}).smoke
+    diff = _paired_runs("cantilever-flutter", smoke["nodes"], 1e-3, smoke["params"],
+                        steps=40, frames=2)
     assert diff >= 1e-8, diff
