@@ -16,6 +16,7 @@ matrices of the model itself).
 
 from __future__ import annotations
 
+import functools
 from typing import ClassVar, final
 
 import numpy as np
@@ -46,6 +47,7 @@ def rod_params(stiffness: float) -> tuple:
     return (("EA", stiffness), ("GA", stiffness), ("stretch", 0.0))
 
 
+@functools.cache
 def rod_limits(stiffness: float, nodes: int = ROD_NODES) -> dict[str, float]:
     """``h / c_axial`` and ``2 / omega_max`` of the rod's linearization at ``stiffness``."""
     import jax
@@ -71,18 +73,16 @@ def stiffness_table(rows: pd.DataFrame) -> pd.DataFrame:
     """Largest stable dt per scheme (rows) and stiffness (columns), and the two limits."""
     from vibench._plotting import dt_tries
 
-    pts = dt_tries(rows).assign(EA=[rp.param(p, "EA") for p in rows.loc[
-        dt_tries(rows).index, "params"]] if len(rows) else [])
+    pts = dt_tries(rows)
+    pts = pts.assign(EA=[rp.param(p, "EA") for p in rows.loc[pts.index, "params"]])
     if pts.empty:
         return pd.DataFrame(columns=["scheme"])
     best = pts.assign(dt=pts["dt"].where(pts["ok"])).groupby(["scheme", "EA"])["dt"].max()
     wide = best.unstack("EA")
-    wide.columns = [f"EA={rp.fmt_value(c)}" for c in wide.columns]
     out = wide.reset_index()
     for name in ("h / c_axial", "2 / omega_max"):
-        out.loc[len(out)] = [f"({name})"] + [rod_limits(float(c[3:]))[name]
-                                            for c in wide.columns]
-    return out
+        out.loc[len(out)] = [f"({name})"] + [rod_limits(float(ea))[name] for ea in wide.columns]
+    return out.rename(columns={ea: f"EA={rp.fmt_value(ea)}" for ea in wide.columns})
 
 
 def largest_stable_table(rows: pd.DataFrame) -> pd.DataFrame:
