@@ -379,47 +379,36 @@ def test_scaling_chart_lines_and_slope_one_guide():
     assert vi.get_marker() == plotting.scheme_marker("spacetime-vi")
 
 
-def test_long_time_chart_styles_target_and_not_ok_note():
-    fig = plotting.long_time_chart(long_time_df(), title="stiff rod")
-    energy, traj = fig.axes
+AXES = [("energy_error", "energy"), ("error_vs_reference", "configuration")]
+
+
+def test_axes_chart_one_panel_per_axis_with_targets_and_not_ok_note():
+    fig = plotting.axes_chart(long_time_df(), AXES, "stiff rod", targets=(1e-3, 1e-6))
+    energy, conf = fig.axes
+    assert [ax.get_title() for ax in fig.axes] == ["energy", "configuration"]
     assert all(ax.get_xscale() == "log" and ax.get_yscale() == "log" for ax in fig.axes)
     lines = {ln.get_label(): ln for ln in energy.get_lines()}
     fixed, adaptive = lines["diffrax-tsit5, fixed"], lines["diffrax-tsit5, adaptive"]
     assert fixed.get_linestyle() == "-" and adaptive.get_linestyle() == "--"
-    assert len(adaptive.get_xdata()) == 3
     assert adaptive.get_ydata()[-1] == pytest.approx(1e-17)  # an exact zero on the log axis
     vi = lines["spacetime-vi (1 unstable/failed)"]
-    assert vi.get_linestyle() == "-" and list(vi.get_xdata()) == [1.0, 2.0]  # unstable: left out
-    target = lines["target 0.0001"]
-    assert target.get_linestyle() == ":" and list(target.get_ydata()) == [1e-4, 1e-4]
-    assert "target 0.0001" not in [ln.get_label() for ln in traj.get_lines()]
-    assert not energy.collections and not traj.collections  # no hollow markers
-    notes = [t.get_text() for ax in fig.axes for t in ax.texts]
-    assert notes.count("1 run not ok: not drawn") == 2
-    legend = [t.get_text() for t in traj.get_legend().get_texts()]
-    assert legend.count("target 0.0001") == 1 and "diffrax-tsit5, adaptive" in legend
-    assert energy.get_ylabel() == plotting.ENERGY_LABELS["energy_error"]
-
-
-def test_long_time_chart_energy_balance_column():
-    df = long_time_df().rename(columns={"energy_error": "energy_balance_error"})
-    energy, _ = plotting.long_time_chart(df, energy_col="energy_balance_error").axes
-    assert energy.get_title() == "energy balance"
-    assert energy.get_ylabel() == plotting.ENERGY_LABELS["energy_balance_error"]
-    assert len(energy.get_lines()) == 4  # three series and the target
+    assert list(vi.get_xdata()) == [1.0, 2.0]  # the unstable run is left out
+    dotted = [ln for ln in conf.get_lines() if ln.get_linestyle() == ":"]
+    assert sorted(ln.get_ydata()[0] for ln in dotted) == [1e-6, 1e-3]
+    assert [t.get_text() for t in energy.texts] == ["1 run not ok: not drawn"]
 
 
 def test_scaling_and_long_time_charts_on_empty_or_failed_frames():
     failed = long_time_df().assign(status="failed")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        for fig in (plotting.scaling_chart(pd.DataFrame()), plotting.long_time_chart(
-                pd.DataFrame()), plotting.scaling_chart(scaling_df().assign(status="failed")),
-                plotting.long_time_chart(failed)):
+        for fig in (plotting.scaling_chart(pd.DataFrame()), plotting.axes_chart(
+                pd.DataFrame(), AXES), plotting.scaling_chart(scaling_df().assign(status="failed")),
+                plotting.axes_chart(failed, AXES)):
             assert isinstance(fig, Figure)
             fig.savefig(io.BytesIO(), format="png")
     assert plotting.scaling_points(pd.DataFrame()).empty
-    texts = [t.get_text() for t in plotting.long_time_chart(failed).axes[0].texts]
+    texts = [t.get_text() for t in plotting.axes_chart(failed, AXES).axes[0].texts]
     assert "no successful runs with this measure and a time" in texts
 
 

@@ -12,7 +12,7 @@ from vibench._runner import Cell, run_cell
 from vibench.studies.critical_speed import critical_speed_table
 from vibench.studies.dt_limit import largest_stable_table
 from vibench.studies.flutter import apparent_critical_speed, growth_rate_table
-from vibench.studies.long_time import energy_measure, equal_accuracy_summary, equal_accuracy_table
+from vibench.studies.long_time import _equal_dt_text, energy_measure
 from vibench.studies.scaling import scaling_table
 
 
@@ -293,49 +293,11 @@ def _long_time_rows():
     return pd.DataFrame(rows)
 
 
-def test_equal_accuracy_picks_cheapest_under_target():
-    table = equal_accuracy_table(_long_time_rows()).set_index("scheme")
-    assert list(table.columns) == ["family", "dt or rtol", "num_steps", "wall_time_s",
-                                   "energy_error", "error_vs_reference", "target"]
-    vi = table.loc["spacetime-vi"]
-    assert vi["dt or rtol"] == "dt=0.00016" and vi["wall_time_s"] == 1.5
-    assert vi["energy_error"] == 8e-5 and vi["target"].startswith("reached")
-    assert table.loc["diffrax-tsit5", "dt or rtol"] == "rtol=1e-07"
-    assert table.loc["diffrax-tsit5", "wall_time_s"] == 4.0
-    heun = table.loc["diffrax-heun"]
-    assert heun["target"] == "not reached: best energy error shown"
-    assert heun["energy_error"] == 4e-3
-    peer = table.loc["pyelastica-verlet"]  # best energy error, not the cheapest run
-    assert peer["energy_error"] == 2.6e-3 and peer["dt or rtol"] == "dt=5e-05"
-    dopri = table.loc["diffrax-dopri5"]
-    assert dopri["target"].startswith("not reached: no ok run") and pd.isna(dopri["wall_time_s"])
-
-
-def test_equal_accuracy_summary_ratios_and_peer_at_equal_dt():
-    text = equal_accuracy_summary(_long_time_rows())
-    # cheapest variational 1.5 s (spacetime-vi) over cheapest Runge-Kutta 4 s (tsit5)
-    assert "takes 0.375 times the wall time of the cheapest Runge-Kutta run" in text
-    assert "`spacetime-vi` (dt=0.00016, 1.5 s, energy_error 8e-05)" in text
-    assert "`pyelastica-verlet` never reaches energy_error <= 0.0001" in text
+def test_the_peer_is_compared_with_the_variational_schemes_at_equal_dt():
+    text = _equal_dt_text(_long_time_rows(), "energy_error", "pyelastica-verlet")
     assert ("at dt = 0.0001: `pyelastica-verlet` 0.0027, `spacetime-vi` 3e-05, "
             "`symplectic-euler` 9e-05") in text
     assert "dt = 5e-05" not in text  # no variational run at the peer's smaller dt
-
-
-def test_equal_accuracy_summary_when_peer_reaches_and_variational_not():
-    rows = _long_time_rows()
-    peer = rows["scheme"] == "pyelastica-verlet"
-    rows.loc[peer, "energy_error"] = [5e-5, 2e-5]
-    text = equal_accuracy_summary(rows)
-    assert "Against the peer `pyelastica-verlet`" in text and "ratio 0.75" in text
-    var = rows["family"] == "variational"
-    rows.loc[var, "energy_error"] = 1e-2
-    text = equal_accuracy_summary(rows)
-    assert "No variational scheme reaches energy_error <= 0.0001" in text
-    assert "no variational scheme does" in text and "times the wall time" not in text
-    assert equal_accuracy_summary(pd.DataFrame()) == "No runs to compare."
-    assert equal_accuracy_table(pd.DataFrame()).empty
-
 
 def test_energy_measure_of_open_and_closed_cases():
     rows = _long_time_rows()
@@ -411,12 +373,6 @@ def test_report_new_studies_all_failed_or_partial(tmp_path):
     assert "figures/free-rod-2d-scaling.png" not in written
     assert "| 0.001 | not reached | not reached | — | neither |" in md
     assert "figures/cantilever-flutter-long-time.png" in written
-
-
-def test_equal_accuracy_summary_without_baselines():
-    rows = _long_time_rows()
-    rows = rows[rows["scheme"] == "spacetime-vi"]
-    assert equal_accuracy_summary(rows) == "No Runge-Kutta scheme ran here: no ratio."
 
 
 def _whirl_history(nodes=4, frames=60):

@@ -215,13 +215,6 @@ def work_precision(df: pd.DataFrame, title: str | None = None) -> Figure:
     return _finish(fig, [ax], title)
 
 
-#: energy measures of the long-time study and their axis labels
-ENERGY_LABELS = {
-    "energy_error": "max |E(t) - E(0)| / |E(0)|",
-    "energy_balance_error": "max |E(t) - E(0) - ∫P dt| / energy scale",
-}
-
-
 def _merged_legend(axes) -> None:
     """One legend, right of the last panel, with every label of every panel once."""
     seen: dict[str, object] = {}
@@ -231,41 +224,6 @@ def _merged_legend(axes) -> None:
     if seen:
         axes[-1].legend(list(seen.values()), list(seen), loc="upper left",
                         bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
-
-
-def long_time_chart(df: pd.DataFrame, title: str | None = None,
-                    energy_col: str = "energy_error", target: float | None = 1e-4) -> Figure:
-    """Energy measure and trajectory error against wall time, side by side (log-log).
-
-    One series per scheme, fixed steps solid and adaptive runs dashed, as in
-    :func:`work_precision`; a dotted line marks ``target`` in the energy panel.
-    Runs that are not ok are left out of the lines and counted in the legend and
-    in a note; an energy error of exactly 0 is drawn at 1e-17.
-    """
-    fig, axes = _new_figure(ncols=2, width=11.0, height=4.2)
-    bad = int((~_is_ok(df)).sum()) if len(df) else 0
-    panels = ((axes[0], energy_col, ENERGY_LABELS.get(energy_col, energy_col), _FLOOR),
-              (axes[1], "error_vs_reference", "max error vs reference at t_final", None))
-    for ax, col, ylabel, floor in panels:
-        if not _precision_series(ax, df, col, floor=floor, failed="note"):
-            _note(ax, "no successful runs with this measure and a time")
-            ax.set_xlim(1e-3, 1e1)  # a log axis needs limits when nothing sets them
-            ax.set_ylim(1e-12, 1e0)
-        if col == energy_col and target is not None:
-            ax.axhline(target, ls=":", lw=1.2, color="0.3", label=f"target {target:g}")
-        if bad:
-            ax.text(0.02, 0.02, f"{bad} run{'s' if bad > 1 else ''} not ok: not drawn",
-                    transform=ax.transAxes, ha="left", va="bottom", fontsize="small",
-                    color="0.4")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("wall time [s] (compile excluded)")
-        ax.set_ylabel(ylabel)
-    axes[0].set_title("energy" if energy_col == "energy_error" else "energy balance",
-                      fontsize="medium")
-    axes[1].set_title("trajectory", fontsize="medium")
-    _merged_legend(axes)
-    return _finish(fig, axes, title)
 
 
 def axes_chart(df: pd.DataFrame, axes: list[tuple[str, str]], title: str | None = None,

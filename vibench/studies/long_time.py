@@ -55,8 +55,6 @@ ADAPTIVE_FACTOR = 2
 #: saved frames of every run: the energy measure is their maximum (as many as the
 #: flutter study's, so that the cantilever's runs share one executable per scheme)
 FRAMES = 201
-#: the long-time study's accuracy target on the energy measure
-ENERGY_TARGET = 1e-4
 EQUIVALENCE_NOTE = (
     "Where two schemes coincide: on the free rods (a separable Lagrangian) "
     "`symplectic-euler` and `spacetime-vi` have the same discrete Euler-Lagrange "
@@ -79,10 +77,6 @@ def energy_measure(rows: pd.DataFrame) -> str:
     return "energy_error"
 
 
-def _setting(dt: float, rtol: float) -> str:
-    return f"rtol={rp.fmt_value(rtol)}" if math.isfinite(rtol) else f"dt={rp.fmt_value(dt)}"
-
-
 def _long_time_points(rows: pd.DataFrame, energy_col: str) -> pd.DataFrame:
     steps = rp.floats(rows, "num_steps")
     pts = pd.DataFrame({
@@ -95,54 +89,6 @@ def _long_time_points(rows: pd.DataFrame, energy_col: str) -> pd.DataFrame:
         "ok": rows["status"].astype(object).eq("ok") if "status" in rows.columns else False,
     }, index=rows.index)
     return pts[pts["scheme"] != "nan"]
-
-
-def equal_accuracy_table(rows: pd.DataFrame, energy_col: str = "energy_error",
-                         target: float = ENERGY_TARGET) -> pd.DataFrame:
-    """Per scheme, the cheapest ok run whose energy measure is at most ``target``.
-
-    A scheme none of whose ok runs reaches the target shows its run with the
-    smallest energy measure instead, marked "not reached" in the ``target`` column;
-    one without an ok run that has an energy measure says so.
-    """
-    cols = ["scheme", "family", "dt or rtol", "num_steps", "wall_time_s", energy_col,
-            "error_vs_reference", "target"]
-    pts = _long_time_points(rows, energy_col)
-    out = []
-    for scheme, g in pts.groupby("scheme", sort=True):
-        ok = g[g["ok"] & g["energy"].notna()]
-        hit = ok[(ok["energy"] <= target) & ok["wall_time_s"].notna()]
-        fam = g["family"].iloc[0]
-        if len(hit):
-            r, note = hit.loc[hit["wall_time_s"].idxmin()], f"reached ({energy_col} <= {target:g})"
-        elif len(ok):
-            r, note = ok.loc[ok["energy"].idxmin()], "not reached: best energy error shown"
-        else:
-            out.append({"scheme": scheme, "family": fam,
-                        "target": "not reached: no ok run with an energy error"})
-            continue
-        out.append({"scheme": scheme, "family": fam, "dt or rtol": _setting(r["dt"], r["rtol"]),
-                    "num_steps": r["num_steps"], "wall_time_s": r["wall_time_s"],
-                    energy_col: r["energy"], "error_vs_reference": r["error_vs_reference"],
-                    "target": note})
-    return pd.DataFrame(out, columns=cols)
-
-
-def _run_text(r: pd.Series, energy_col: str, name: bool = True) -> str:
-    """One row of the equal-accuracy table in words: scheme (setting, wall time, energy)."""
-    what = (f"{r['dt or rtol']}, {rp.fmt_value(r['wall_time_s'])} s, "
-            f"{energy_col} {rp.fmt_value(r[energy_col])}")
-    return f"`{r['scheme']}` ({what})" if name else what
-
-
-def _best_of(table: pd.DataFrame, family: str, reached: bool,
-             energy_col: str) -> pd.Series | None:
-    """The cheapest reached row (or the best-energy unreached row) of a family, else None."""
-    fam = table[table["family"].eq(family)]
-    hit = fam["target"].astype(str).str.startswith("reached")
-    fam = fam[hit] if reached else fam[~hit & fam["dt or rtol"].notna()]
-    vals = pd.to_numeric(fam["wall_time_s" if reached else energy_col], errors="coerce")
-    return None if vals.notna().sum() == 0 else fam.loc[vals.idxmin()]
 
 
 def _equal_dt_text(rows: pd.DataFrame, energy_col: str, peer: str) -> str:
@@ -163,58 +109,6 @@ def _equal_dt_text(rows: pd.DataFrame, energy_col: str, peer: str) -> str:
     if not parts:
         return "No variational run shares a time step with it."
     return f"{energy_col} at equal dt, " + "; ".join(parts) + "."
-
-
-def equal_accuracy_summary(rows: pd.DataFrame, energy_col: str = "energy_error",
-                           target: float = ENERGY_TARGET) -> str:
-    """Wall-time ratios at equal accuracy: best variational run over best diffrax run and peer.
-
-    "Best" is the cheapest ok run whose energy measure is at most ``target``
-    (schemes named ``spacetime-vi*`` or ``symplectic-euler*`` are variational,
-    ``diffrax-*`` the baselines).  When the peer never reaches the target, its best
-    energy error is given and, instead of a ratio, its energy measure and the
-    variational schemes' at the fixed steps both ran.
-    """
-    table = equal_accuracy_table(rows, energy_col, target)
-    aim = f"{energy_col} <= {target:g}"
-    var = _best_of(table, "variational", True, energy_col)
-    dfx = _best_of(table, "runge-kutta", True, energy_col)
-    out = []
-    for name, best, family in (("variational", var, "variational"),
-                               ("Runge-Kutta", dfx, "runge-kutta")):
-        if best is None:
-            near = _best_of(table, family, False, energy_col)
-            if near is not None:
-                out.append(f"No {name} scheme reaches {aim} (best: {_run_text(near, energy_col)}).")
-            elif (table["family"] == family).any():
-                out.append(f"No {name} scheme has an ok run with an energy error.")
-            elif len(table):
-                out.append(f"No {name} scheme ran here: no ratio.")
-    if var is not None and dfx is not None:
-        ratio = var["wall_time_s"] / dfx["wall_time_s"] if dfx["wall_time_s"] > 0 else math.nan
-        out.append(f"At {aim}, the cheapest variational run {_run_text(var, energy_col)} "
-                   f"takes {rp.fmt_value(ratio)} times the wall time of the cheapest "
-                   "Runge-Kutta run "
-                   f"{_run_text(dfx, energy_col)}.")
-    for peer in table.loc[table["family"].eq("peer"), "scheme"]:
-        row = table[table["scheme"] == peer].iloc[0]
-        if str(row["target"]).startswith("reached"):
-            if var is None:
-                out.append(f"The peer `{peer}` reaches {aim} "
-                           f"({_run_text(row, energy_col, name=False)}), no variational "
-                           "scheme does.")
-            else:
-                ratio = (var["wall_time_s"] / row["wall_time_s"] if row["wall_time_s"] > 0
-                         else math.nan)
-                out.append(f"Against the peer `{peer}` {_run_text(row, energy_col)}: "
-                           f"ratio {rp.fmt_value(ratio)} (best variational over peer).")
-        elif pd.isna(row["dt or rtol"]):
-            out.append(f"The peer `{peer}` has no ok run with an energy error.")
-        else:
-            out.append(f"The peer `{peer}` never reaches {aim} (best: "
-                       f"{_run_text(row, energy_col, name=False)}); "
-                       + _equal_dt_text(rows, energy_col, peer))
-    return " ".join(out) if out else "No runs to compare."
 
 
 def long_time_blocks(case: str, rows: pd.DataFrame) -> list:
