@@ -55,3 +55,12 @@ def vd_fmt(x):
     from vibench._report import fmt_value
 
     return fmt_value(x)
+
+
+def test_an_upper_bound_decides_only_for_its_own_side():
+    exact, bound = vd.Cost(2.0), vd.Cost(1.0, bound=True)
+    assert vd.cheaper(bound, exact) == "variational"  # var <= 1 s < 2 s
+    assert vd.cheaper(exact, bound) == "runge-kutta"  # RK <= 1 s < 2 s
+    assert vd.cheaper(vd.Cost(0.5), bound).startswith("undecided")  # RK <= 1 s, var 0.5 s
+    assert vd.cheaper(vd.Cost(3.0), vd.Cost(1.0)) == "runge-kutta"
+    assert vd.cheaper(bound, vd.Cost(2.0, bound=True)).startswith("undecided")

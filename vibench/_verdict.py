@@ -9,7 +9,8 @@ runs either side of it; a front that is below the target already at its
 cheapest run has that run's wall time as an upper bound ("<="); one that never
 reaches the target has no cost ("not reached").  The verdict compares the
 cheapest scheme of each family at each target; a ratio above 1 means the
-variational family needs more time than the Runge-Kutta one.
+variational family needs more time than the Runge-Kutta one, and a verdict
+that rests on an upper bound on the dearer side is left undecided.
 """
 
 from __future__ import annotations
@@ -126,6 +127,18 @@ def _cheapest(table: pd.DataFrame, family: str) -> tuple[str, Cost] | None:
     return min(reached, key=lambda sc: sc[1].wall)
 
 
+def cheaper(var: Cost, rk: Cost) -> str:
+    """Which family is cheaper, where the costs decide it.  An upper bound ("<=") can
+    only make its own side cheaper: a bounded cost above the other side's leaves the
+    verdict open (the ladder did not reach a run coarse enough to tell)."""
+    ratio = var.wall / rk.wall
+    if ratio < 1 and not rk.bound:
+        return "variational"
+    if ratio > 1 and not var.bound:
+        return "runge-kutta"
+    return "undecided (upper bounds: the ladders start below the target)"
+
+
 def verdict_rows(case: str, rows: pd.DataFrame, targets=TARGETS) -> list[dict]:
     """One row per (axis, target): the cheapest variational and Runge-Kutta schemes,
     their costs, the ratio of the two and which family wins."""
@@ -142,13 +155,9 @@ def verdict_rows(case: str, rows: pd.DataFrame, targets=TARGETS) -> list[dict]:
                    "runge-kutta": "not reached" if rk is None
                    else f"`{rk[0]}` {rk[1].text()}"}
             if var is not None and rk is not None:
-                ratio = var[1].wall / rk[1].wall
-                bounded = var[1].bound or rk[1].bound
-                winner = "variational" if ratio < 1 else "runge-kutta"
-                row["time ratio (var / RK)"] = ("~" if bounded else "") + fmt_value(ratio)
-                row["cheaper"] = winner + (" (upper bounds: both below the target at "
-                                           "their cheapest run)" if var[1].bound and
-                                           rk[1].bound else "")
+                row["time ratio (var / RK)"] = (("~" if var[1].bound or rk[1].bound else "")
+                                                + fmt_value(var[1].wall / rk[1].wall))
+                row["cheaper"] = cheaper(var[1], rk[1])
             else:
                 row["time ratio (var / RK)"] = "—"
                 row["cheaper"] = ("variational only" if var is not None else
