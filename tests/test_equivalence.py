@@ -18,10 +18,11 @@ import pytest
 
 from vibench import _registry
 from vibench._runner import make_case
+from vibench.conformance import CHECK_FRAMES, CONSERVATION_FRAMES
 
-#: the conformance suite's conservation runs (dt 1e-4, 1000 steps, 101 frames) and smoke
-#: runs (dt 1e-3, 40 steps, 2 frames): the same executables, compiled once between them
-STEPS, FRAMES = 1000, 101
+#: the conformance suite's conservation runs (default nodes, dt 1e-4, 1000 steps) and
+#: smoke runs (smoke nodes, dt 1e-3, 40 steps): the same executables, compiled once
+STEPS, FRAMES = 1000, CONSERVATION_FRAMES
 
 
 def _paired_runs(name, nodes, dt, params=None, steps=STEPS, frames=FRAMES):
@@ -58,5 +59,5 @@ def test_symplectic_euler_differs_from_the_trapezoidal_scheme_with_a_fluid():
     # separable, the two discrete Lagrangians do not differ by a null Lagrangian
     smoke = make_case("cantilever-flutter", None, {}).smoke
     diff = _paired_runs("cantilever-flutter", smoke["nodes"], 1e-3, smoke["params"],
-                        steps=40, frames=2)
+                        steps=40, frames=CHECK_FRAMES)
     assert diff >= 1e-8, diff

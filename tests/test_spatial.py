@@ -16,6 +16,7 @@ import pytest
 
 from vibench import _lie
 from vibench._runner import Cell, make_case, run_cell
+from vibench.conformance import CHECK_FRAMES, CONSERVATION_FRAMES, smoke_setup
 from vibench.models import PlanarRod, SpatialTube
 
 EPS = np.finfo(float).eps
@@ -25,13 +26,15 @@ IN_PLANE = {"beta": 0.2, "EA": 1e5, "GA": 1e5, "rhoI": 1e-5}
 #: (on the worker of the case's group in a parallel run)
 ROD, HOSE, RING = (pytest.mark.xdist_group(c) for c in ("free-rod-3d", "garden-hose-3d",
                                                         "fluid-ring"))
-SMOKE = {"nodes": 4, "frames": 2}  # garden-hose-3d's smoke setup
+SMOKE = {"nodes": smoke_setup("garden-hose-3d")[0], "frames": CHECK_FRAMES}
+#: the conformance suite's conservation runs: the default nodes, the case's own motion
+ROD_RUN = RING_RUN = {"frames": CONSERVATION_FRAMES}
 
 
 @ROD
 @pytest.mark.parametrize("scheme", ["spacetime-vi", "symplectic-euler"])
 def test_free_rod_3d_momentum_vectors_are_exact_over_ten_thousand_steps(scheme):
-    row, hist = run_cell(Cell("free-rod-3d", scheme, nodes=16, steps=10_000, frames=101))
+    row, hist = run_cell(Cell("free-rod-3d", scheme, steps=10_000, **ROD_RUN))
     assert row["status"] == "ok", row["reason"]
     assert row["momentum_error"] <= 1e-12
     assert row["angular_momentum_error"] <= 1e-10
@@ -42,7 +45,7 @@ def test_free_rod_3d_momentum_vectors_are_exact_over_ten_thousand_steps(scheme):
 
 @ROD
 def test_free_rod_3d_runge_kutta_drift_is_measured():
-    row, _ = run_cell(Cell("free-rod-3d", "diffrax-tsit5", nodes=16, steps=10_000, frames=101))
+    row, _ = run_cell(Cell("free-rod-3d", "diffrax-tsit5", steps=10_000, **ROD_RUN))
     assert row["status"] == "ok", row["reason"]
     assert row["momentum_error"] <= 1e-12  # linear in (q, v): a linear invariant of RK
     # a quadratic invariant and the quaternions' norm: not conserved, and in the row
@@ -110,7 +113,7 @@ def test_garden_hose_default_flow_is_1_2_times_its_critical_speed():
 
 @RING
 def test_fluid_ring_keeps_its_fluid_momentum_and_volume_without_energy_drift():
-    row, _ = run_cell(Cell("fluid-ring", "spacetime-vi", steps=10_000, frames=101))
+    row, _ = run_cell(Cell("fluid-ring", "spacetime-vi", steps=10_000, **RING_RUN))
     assert row["status"] == "ok", row["reason"]
     assert row["fluid_momentum_error"] <= 1e-10
     assert row["momentum_error"] <= 1e-10 and row["angular_momentum_error"] <= 1e-10

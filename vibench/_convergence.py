@@ -19,8 +19,11 @@ from vibench._runner import Cell, make_case, run_cell
 __all__ = ["POINTS", "WINDOW", "error_ladder"]
 
 
-def error_ladder(case: str, scheme: str, rungs: int = 24, start: int = 4):
+def error_ladder(case: str, scheme: str, rungs: int = 24, start: int = 4, frames: int = 2):
     """Errors of ``scheme`` on the ladder; stops once below the window.
+
+    ``frames``: saved per run (only the last is compared); a caller picks the count
+    its other runs of the case use, so that they share one executable.
 
     Returns ``(dts, errors, order)``; failed or unstable rungs have NaN error.
     """
@@ -31,7 +34,7 @@ def error_ladder(case: str, scheme: str, rungs: int = 24, start: int = 4):
     for j in range(rungs):
         k = int(round(start * 2 ** (j / 2)))
         row, _ = run_cell(Cell(case, scheme, nodes=setup.get("nodes"), dt=t_final / k, steps=k,
-                               params=params, reference=True, frames=2))
+                               params=params, reference=True, frames=frames))
         err = row["error_vs_reference"]
         dts.append(t_final / k)
         errors.append(np.nan if err is None else err)

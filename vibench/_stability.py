@@ -139,17 +139,20 @@ LINEAR_OPTIONS = {"xla_backend_optimization_level": 0}
 def _build_linear_matrices(model: AbstractModel):
     n = model.n_dof
 
-    def forces(q, v, prm):
-        dldq = jax.grad(model.lagrangian, argnums=0)(q, v, prm)
-        mixed = jax.jvp(lambda qq: model.momentum(qq, v, prm), (q,), (v,))[1]
-        return dldq - mixed + model.force(q, v, prm)
-
     def matrices(q, prm):
-        """Static forces at ``(q, 0)`` and ``M, C, K`` there: one compiled function."""
-        y = jnp.concatenate([q, jnp.zeros(n)])
-        f, lin = jax.linearize(lambda y: forces(y[:n], y[n:], prm), y)
-        jac = jax.vmap(lin)(jnp.eye(2 * n)).T
-        return f, model.mass_matrix(q, prm), -jac[:, n:], -jac[:, :n]
+        """Static forces at ``(q, 0)`` and ``M, C, K`` there: one compiled function.
+
+        From second derivatives of the Lagrangian alone: with the forces
+        ``F = L_q - (L_vq) v + f``, at ``v = 0`` the term ``(L_vq) v`` contributes
+        ``L_vq`` to the velocity Jacobian and nothing to the position one, so
+        ``K = -(L_qq + f_q)``, ``C = -(L_qv - L_vq + f_v)`` and ``M = L_vv``
+        (linearizing ``F`` itself would differentiate the Lagrangian three times).
+        """
+        z = jnp.zeros(n)
+        (lqq, lqv), (lvq, lvv) = jax.hessian(model.lagrangian, argnums=(0, 1))(q, z, prm)
+        f = jax.grad(model.lagrangian, argnums=0)(q, z, prm) + model.force(q, z, prm)
+        fq, fv = jax.jacfwd(model.force, argnums=(0, 1))(q, z, prm)
+        return f, lvv, -(lqv - lvq + fv), -(lqq + fq)
 
     compiled = {}
 

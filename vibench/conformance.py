@@ -40,9 +40,12 @@ __all__ = ["CHECKS", "Check", "KnownDeviation", "check_scheme", "checks",
            "parametrize_with_checks"]
 
 EPS = float(np.finfo(float).eps)
-#: frames of the smoke runs: those of the order ladder's runs, so that a case whose
-#: smoke setup is its convergence setup compiles once for both
-SMOKE_FRAMES = 2
+#: frames of the smoke runs and of the order ladder's runs (``_convergence``): a case whose
+#: smoke setup is its convergence setup compiles once for both, and the quick grid's
+#: SE(3) cells take the same executables
+CHECK_FRAMES = 41
+#: frames of the conservation runs (the case's default nodes and motion)
+CONSERVATION_FRAMES = 101
 ORDER_TOLERANCE = 0.3
 
 
@@ -65,7 +68,7 @@ class Check:
         self.run(self.scheme, self.case)
 
 
-def _smoke(case: str):
+def smoke_setup(case: str):
     from vibench import _registry
 
     cls = _registry.case_class(case)
@@ -79,9 +82,9 @@ def check_row(scheme: str, case: str) -> None:
     from vibench._compiled import TRACES
     from vibench._runner import Cell, run_cell
 
-    nodes, params = _smoke(case)
+    nodes, params = smoke_setup(case)
     first, hist = run_cell(Cell(case, scheme, nodes=nodes, dt=1e-3, steps=40, params=params,
-                                frames=SMOKE_FRAMES))
+                                frames=CHECK_FRAMES))
     assert list(first)[: len(COLUMNS)] == list(COLUMNS)
     assert all(k in COLUMNS or k.startswith("case_") for k in first)
     assert first["status"] == "ok", first["reason"]
@@ -90,7 +93,7 @@ def check_row(scheme: str, case: str) -> None:
     assert len(hist) >= 2 and "t" in hist
     traces = dict(TRACES)
     second, _ = run_cell(Cell(case, scheme, nodes=nodes, dt=5e-4, steps=80, params=params,
-                              frames=SMOKE_FRAMES))
+                              frames=CHECK_FRAMES))
     assert second["status"] == "ok" and second["compile_time_s"] == 0.0
     assert dict(TRACES) == traces, "a second call with another dt and step count recompiled"
 
@@ -100,7 +103,7 @@ def check_temporal_order(scheme: str, case: str) -> None:
     from vibench._convergence import error_ladder
 
     cls = _registry.get("scheme", scheme)
-    dts, errors, order = error_ladder(case, scheme)
+    dts, errors, order = error_ladder(case, scheme, frames=CHECK_FRAMES)
     assert np.isfinite(order), f"no rung in the window: errors {errors}"
     declared = cls.temporal_order
     reason = cls.known_deviations.get("temporal_order")
@@ -118,7 +121,7 @@ def check_conservation(scheme: str, case: str) -> None:
     conserved = _registry.scheme(scheme).conserved(make_case(case, None, {}).model)
     # a momentum claim alone needs no long run; the energy test compares 1e3 and 1e4 steps
     steps = 1000 if "energy_bounded" in conserved else 200
-    row, _ = run_cell(Cell(case, scheme, steps=steps, dt=1e-4, frames=101))
+    row, _ = run_cell(Cell(case, scheme, steps=steps, dt=1e-4, frames=CONSERVATION_FRAMES))
     assert row["status"] == "ok", row["reason"]
     # exact momentum maps: round-off per step, accumulated over the steps
     bound = 10 * EPS * steps
@@ -133,7 +136,8 @@ def check_conservation(scheme: str, case: str) -> None:
         # modified energy's correction along the orbit, which on this
         # large-amplitude (multi-mode) motion is explored slowly, at most
         # diffusively: below sqrt(10) (measured: 1.1x trapezoidal, 2.3x midpoint)
-        long, _ = run_cell(Cell(case, scheme, steps=10 * steps, dt=1e-4, frames=101))
+        long, _ = run_cell(Cell(case, scheme, steps=10 * steps, dt=1e-4,
+                                frames=CONSERVATION_FRAMES))
         assert long["energy_error"] <= np.sqrt(10.0) * row["energy_error"]
         assert abs(long["energy_drift"]) <= long["energy_oscillation"]
 

@@ -23,6 +23,7 @@ from vibench import _report as rp
 from vibench._report import Image, Para, Table
 from vibench._runner import Cell
 from vibench._study import AbstractStudy, Plan
+from vibench.conformance import CHECK_FRAMES, smoke_setup
 
 CASE = "garden-hose-3d"
 #: past the growth to the limit cycle (t ~ 2) by about ten of its periods
@@ -97,12 +98,14 @@ class Section(AbstractStudy):
     histories: ClassVar[bool] = True
 
     def cells(self, plan: Plan) -> list[Cell]:
-        nodes, steps = (4, 200) if plan.quick else (SECTION_NODES, SECTION_STEPS)
+        # quick: the conformance suite's smoke nodes and frames (the tests' executables)
+        nodes, steps, frames = ((smoke_setup(CASE)[0], 200, CHECK_FRAMES) if plan.quick
+                                else (SECTION_NODES, SECTION_STEPS, None))
         if not plan.has_case(CASE):
             return []
         case = plan.case(CASE, nodes, SECTION)
         return [Cell(CASE, s.name, nodes=nodes, dt=SECTION_DT, steps=steps, params=SECTION,
-                     study=self.name)
+                     frames=frames, study=self.name)
                 for s in plan.representatives(CASE, nodes, SECTION)
                 if s.within_budget(case, steps)]
 

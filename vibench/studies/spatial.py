@@ -13,6 +13,7 @@ from typing import ClassVar, final
 
 from vibench._runner import Cell
 from vibench._study import AbstractStudy, Plan
+from vibench.conformance import CHECK_FRAMES, smoke_setup
 from vibench.studies.long import per_case_blocks
 
 CASES = ("free-rod-3d", "fluid-ring")
@@ -48,9 +49,11 @@ class Spatial(AbstractStudy):
     histories: ClassVar[bool] = True
 
     def cells(self, plan: Plan) -> list[Cell]:
-        if plan.quick:  # one small run on the free rod (each SE(3) model compiles for ~5-15 s)
-            return [Cell("free-rod-3d", s.name, nodes=4, steps=200, study=self.name)
-                    for s in claimants(plan, "free-rod-3d", 4)]
+        if plan.quick:  # one small run on the free rod (each SE(3) model compiles for ~5-15 s),
+            # on the conformance suite's nodes and frames: the tests' executables serve it
+            nodes = smoke_setup("free-rod-3d")[0]
+            return [Cell("free-rod-3d", s.name, nodes=nodes, steps=200, frames=CHECK_FRAMES,
+                         study=self.name) for s in claimants(plan, "free-rod-3d", nodes)]
         return [Cell(case, s.name, study=self.name) for case in CASES
                 for s in claimants(plan, case)]
 
