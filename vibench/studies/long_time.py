@@ -26,18 +26,21 @@ from vibench._runner import Cell
 from vibench._study import AbstractStudy, Plan
 from vibench.studies._common import TUBE, TUBE_NODES, flutter_speed
 
-#: the stiff rod: over 100 periods of the lowest free-free bending mode (omega = 4.7300^2)
+#: the lowest free-free bending mode of the unit beam: omega = x1^2 with x1 the first
+#: positive root of cos(x) cosh(x) = 1 (EI = rhoA = L = 1)
+LOWEST_PERIOD = 2 * math.pi / 4.730040744862704**2
+#: the stiff rod: over 100 periods of that mode
 STIFF = (("EA", 1e4), ("GA", 1e4), ("stretch", 0.0))
 STIFF_NODES = 16
 STIFF_DTS = (2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4)
 #: a whole number of the largest step, so that every rung ends at the same time and
 #: shares one reference solution
-STIFF_T = round(100 * 2 * math.pi / 4.730040744862704**2 / STIFF_DTS[0]) * STIFF_DTS[0]
+STIFF_T = round(100 * LOWEST_PERIOD / STIFF_DTS[0]) * STIFF_DTS[0]
 #: the stiff rod at 64 nodes, where the axial CFL limit binds (h / c_axial = 1.6e-4):
 #: over ten periods of its lowest mode
 STIFF64_NODES = 64
 STIFF64_DTS = (1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5)
-STIFF64_T = round(10 * 2 * math.pi / 4.730040744862704**2 / STIFF64_DTS[0]) * STIFF64_DTS[0]
+STIFF64_T = round(10 * LOWEST_PERIOD / STIFF64_DTS[0]) * STIFF64_DTS[0]
 #: the cantilever below flutter (0.8 u_cf): 3 periods of its slow mode
 CANTILEVER_FACTOR, CANTILEVER_T = 0.8, 2.0
 CANTILEVER_DTS = (4e-3, 1e-3, 2.5e-4, 1e-4)
