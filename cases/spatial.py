@@ -169,12 +169,15 @@ class _Hose(AbstractCase):
         prm = {k: v for k, v in self.model_params().items() if k != "u"}
         key = (red.static_key(), tuple(sorted(prm.items())))
         if key not in _SPECTRA:
-            quat, r = red.straight()
-            z = np.zeros((self.nodes, 3))
-            q_star, _ = red.state(quat, r, z, z, {**prm, "u": 0.0})
-            chart = LocalChart(red, q_star)
-            _SPECTRA[key] = FlowSpectrum(chart, {**prm, "u": 0.0}, np.zeros(chart.n_dof),
-                                         equilibrium_moves=True)
+            def build():
+                quat, r = red.straight()
+                z = np.zeros((self.nodes, 3))
+                q_star, _ = red.state(quat, r, z, z, {**prm, "u": 0.0})
+                chart = LocalChart(red, q_star)
+                return FlowSpectrum(chart, {**prm, "u": 0.0}, np.zeros(chart.n_dof),
+                                    equilibrium_moves=True)
+
+            _SPECTRA[key] = FlowSpectrum.of_case(self, key, build)
         return _SPECTRA[key]
 
     def stability(self, count: int = 3) -> dict:

@@ -96,7 +96,8 @@ class _TubeCase(AbstractCase):
         key = (red.static_key(), tuple(sorted(prm.items())))
         if key not in _SPECTRA:
             q0 = red.straight().reshape(-1)[red.free_index]
-            _SPECTRA[key] = FlowSpectrum(red, {**prm, "u": 0.0}, q0)
+            _SPECTRA[key] = FlowSpectrum.of_case(
+                self, key, lambda: FlowSpectrum(red, {**prm, "u": 0.0}, q0))
         return _SPECTRA[key]
 
     def stability(self, count: int = 3) -> dict:

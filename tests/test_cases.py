@@ -5,24 +5,32 @@ import pytest
 
 from vibench import _registry
 from vibench._runner import Cell, make_case, run_cell
+from vibench.conformance import CHECK_FRAMES
 
 # every scheme that runs the seed's case (a peer code may run one case only)
 SCHEMES = [s for s in _registry.names("scheme")
            if _registry.scheme(s).supports(make_case("stretch3", None, {}))]
 
 
+#: the conformance suite's frames: its executables (on the case's worker) serve these runs
+STRETCH3 = pytest.mark.xdist_group("stretch3")
+
+
+@STRETCH3
 @pytest.mark.parametrize("scheme", SCHEMES)
 @pytest.mark.parametrize("branch", [0, 1])
 def test_stretch3_stays_at_equilibrium_for_1e4_steps(scheme, branch):
-    row, _ = run_cell(Cell("stretch3", scheme, steps=10_000, params=(("branch", branch),)))
+    row, _ = run_cell(Cell("stretch3", scheme, steps=10_000, params=(("branch", branch),),
+                           frames=CHECK_FRAMES))
     assert row["status"] == "ok", row["reason"]
     assert row["case_equilibrium_deviation"] <= 1e-10
 
 
+@STRETCH3
 @pytest.mark.parametrize("scheme", SCHEMES)
 @pytest.mark.parametrize("branch, u0", [(0, 0.05), (0, 0.2), (1, 0.1)])
 def test_stretch3_growth_rate_matches_the_linearization(scheme, branch, u0):
-    row, _ = run_cell(Cell("stretch3", scheme, steps=10_000,
+    row, _ = run_cell(Cell("stretch3", scheme, steps=10_000, frames=CHECK_FRAMES,
                            params=(("branch", branch), ("perturb", 1e-9), ("u0", u0))))
     assert row["status"] == "ok", row["reason"]
     assert row["case_growth_rate_rel_error"] <= 0.02

@@ -18,14 +18,13 @@ import pytest
 
 from vibench import _registry
 from vibench._runner import make_case
-from vibench.conformance import CHECK_FRAMES, CONSERVATION_FRAMES
+from vibench.conformance import CHECK_FRAMES, CONSERVATION_DT, CONSERVATION_STEPS, smoke_setup
 
-#: the conformance suite's conservation runs (default nodes, dt 1e-4, 1000 steps) and
-#: smoke runs (smoke nodes, dt 1e-3, 40 steps): the same executables, compiled once
-STEPS, FRAMES = 1000, CONSERVATION_FRAMES
+EPS = float(np.finfo(float).eps)
 
 
-def _paired_runs(name, nodes, dt, params=None, steps=STEPS, frames=FRAMES):
+def _paired_runs(name, nodes, dt, params=None, steps=CONSERVATION_STEPS, frames=CHECK_FRAMES):
+    """(On the conformance suite's smoke nodes and frames: its executables, compiled once.)"""
     """spacetime-vi from the case's state, symplectic-euler from the shifted momentum."""
     case = make_case(name, nodes, params or {})
     model = case.model
@@ -47,17 +46,17 @@ def _paired_runs(name, nodes, dt, params=None, steps=STEPS, frames=FRAMES):
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xdist_group(n))
                                   for n in ("free-rod-2d", "free-rod-3d")])
 def test_symplectic_euler_is_the_trapezoidal_scheme_on_a_separable_rod(name):
-    # the same map up to round-off, accumulated over the steps: 1e-12 is about
-    # four eps per step over 1000 steps (the bound of an identity, not of a run)
-    diff = _paired_runs(name, None, 1e-4)
-    assert diff <= 1e-12, diff
+    # the same map up to round-off, accumulated over the steps: four eps per step
+    # (the bound of an identity, not of a run), on the conformance suite's
+    # conservation runs (the case's own motion on its smoke nodes)
+    diff = _paired_runs(name, smoke_setup(name)[0], CONSERVATION_DT)
+    assert diff <= 4 * EPS * CONSERVATION_STEPS, diff
 
 
 @pytest.mark.xdist_group("cantilever-flutter")
 def test_symplectic_euler_differs_from_the_trapezoidal_scheme_with_a_fluid():
     # the cantilever: the fluid's gyroscopic term rho Q u gamma . Gamma is not
     # separable, the two discrete Lagrangians do not differ by a null Lagrangian
-    smoke = make_case("cantilever-flutter", None, {}).smoke
-    diff = _paired_runs("cantilever-flutter", smoke["nodes"], 1e-3, smoke["params"],
-                        steps=40, frames=CHECK_FRAMES)
+    nodes, params = smoke_setup("cantilever-flutter")
+    diff = _paired_runs("cantilever-flutter", nodes, 1e-3, dict(params), steps=40)
     assert diff >= 1e-8, diff

@@ -16,7 +16,7 @@ import pytest
 
 from vibench import _lie
 from vibench._runner import Cell, make_case, run_cell
-from vibench.conformance import CHECK_FRAMES, CONSERVATION_FRAMES, smoke_setup
+from vibench.conformance import CHECK_FRAMES, smoke_setup
 from vibench.models import PlanarRod, SpatialTube
 
 EPS = np.finfo(float).eps
@@ -27,8 +27,9 @@ IN_PLANE = {"beta": 0.2, "EA": 1e5, "GA": 1e5, "rhoI": 1e-5}
 ROD, HOSE, RING = (pytest.mark.xdist_group(c) for c in ("free-rod-3d", "garden-hose-3d",
                                                         "fluid-ring"))
 SMOKE = {"nodes": smoke_setup("garden-hose-3d")[0], "frames": CHECK_FRAMES}
-#: the conformance suite's conservation runs: the default nodes, the case's own motion
-ROD_RUN = RING_RUN = {"frames": CONSERVATION_FRAMES}
+#: the conformance suite's conservation runs: the smoke nodes, the case's own motion
+ROD_RUN, RING_RUN = ({"nodes": smoke_setup(c)[0], "frames": CHECK_FRAMES}
+                     for c in ("free-rod-3d", "fluid-ring"))
 
 
 @ROD

@@ -244,59 +244,64 @@ _REFERENCES: dict[str, np.ndarray] = {}
 REFERENCE_TOL = 1e-12
 
 
-def _reference_path(case: AbstractCase, t_final: float):
-    """Where the reference's final state is kept on disk (next to the compilation cache),
-    keyed by the code that computes it and the cell it is for; None when the cache is off."""
+def stored_arrays(kind: str, code: str, key, compute) -> dict[str, np.ndarray]:
+    """``compute()`` (a dict of arrays), kept on disk next to the compilation cache.
+
+    Keyed by ``code`` (the version of the code that computes it, see
+    ``vibench._provenance``) and ``key`` (JSON): the bench's workers, the tests
+    and a second run compute it once between them.  Computed and not kept when
+    the cache is off; an unreadable file is computed again.
+    """
     import hashlib
+    import io
     from pathlib import Path
 
     from vibench._jax import cache_dir
-    from vibench._provenance import code_version as version
+    from vibench._results import atomic_write_bytes
 
     where = cache_dir()
-    if where is None:
-        return None
-    code = version(type(case), type(case.model), _registry.get("scheme", REFERENCE_SCHEME))
-    key = json.dumps([code, case.name, case.nodes, case.params, repr(t_final), REFERENCE_TOL],
-                     sort_keys=True)
-    name = hashlib.sha256(key.encode()).hexdigest()[:24] + ".npy"
-    return Path(where) / "vibench-references" / name
+    name = hashlib.sha256(json.dumps([code, key], sort_keys=True).encode()).hexdigest()[:24]
+    path = None if where is None else Path(where) / f"vibench-{kind}" / f"{name}.npz"
+    if path is not None and path.is_file():
+        try:
+            with np.load(path) as data:
+                return {k: data[k] for k in data.files}
+        except (OSError, ValueError, EOFError):
+            pass  # unreadable: compute again
+    out = {k: np.asarray(v) for k, v in compute().items()}
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        buf = io.BytesIO()
+        np.savez(buf, **out)
+        atomic_write_bytes(path, buf.getvalue())
+    return out
 
 
 def reference_solution(case: AbstractCase, t_final: float) -> np.ndarray:
     """Final configuration from diffrax Dopri8, adaptive at rtol = atol = 1e-12.
 
-    Kept in this process and on disk (``_reference_path``), so that the bench's
+    Kept in this process and on disk (``stored_arrays``), so that the bench's
     workers solve each reference once between them (the bench computes the
     references of its timing studies beside its other cells, ahead of them).
     """
+    from vibench._provenance import code_version as version
+
     t_final = float(f"{t_final:.12g}")  # dt * steps: the same horizon to round-off
     key = json.dumps([case.name, case.nodes, case.params, repr(t_final)], sort_keys=True)
     if key in _REFERENCES:
         return _REFERENCES[key]
-    path = _reference_path(case, t_final)
-    if path is not None and path.is_file():
-        try:
-            _REFERENCES[key] = np.load(path)
-            return _REFERENCES[key]
-        except (OSError, ValueError):
-            pass  # unreadable: solve again
-    ref = _registry.scheme(REFERENCE_SCHEME)
-    steps = 64
-    traj = ref.solve(case, t_final / steps, steps, frames=2, rtol=REFERENCE_TOL,
-                     atol=REFERENCE_TOL)
-    if traj.status != "ok":
-        raise RuntimeError(f"reference run failed: {traj.reason}")
-    _REFERENCES[key] = traj.q[-1]
-    if path is not None:
-        import io
 
-        from vibench._results import atomic_write_bytes
+    def solve():
+        ref = _registry.scheme(REFERENCE_SCHEME)
+        steps = 64
+        traj = ref.solve(case, t_final / steps, steps, frames=2, rtol=REFERENCE_TOL,
+                         atol=REFERENCE_TOL)
+        if traj.status != "ok":
+            raise RuntimeError(f"reference run failed: {traj.reason}")
+        return {"q": traj.q[-1]}
 
-        path.parent.mkdir(parents=True, exist_ok=True)
-        buf = io.BytesIO()
-        np.save(buf, traj.q[-1])
-        atomic_write_bytes(path, buf.getvalue())
+    code = version(type(case), type(case.model), _registry.get("scheme", REFERENCE_SCHEME))
+    _REFERENCES[key] = stored_arrays("references", code, [key, REFERENCE_TOL], solve)["q"]
     return _REFERENCES[key]
 
 

@@ -216,12 +216,40 @@ class FlowSpectrum:
                                      "linearization is not M, u C1, K0 + u^2 K2")
             where.append(q)
             out.append((np.asarray(m), np.asarray(c), np.asarray(k)))
-        self.q_eq = np.asarray(where[0])
         (m0, _, k0), (_, c1, k1) = out
-        self.minv = np.linalg.inv(m0)
-        self.c1, self.k0, self.k2 = c1, k0, k1 - k0
-        self.n = m0.shape[0]
+        self._set(np.asarray(where[0]), m0, c1, k0, k1 - k0)
+
+    def _set(self, q_eq, m0, c1, k0, k2):
+        self.q_eq, self.m0 = np.asarray(q_eq), np.asarray(m0)
+        self.minv = np.linalg.inv(self.m0)
+        self.c1, self.k0, self.k2 = np.asarray(c1), np.asarray(k0), np.asarray(k2)
+        self.n = self.m0.shape[0]
         self._critical: dict = {}
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """What the spectrum is made of: ``FlowSpectrum.from_arrays`` rebuilds it."""
+        return {"q_eq": self.q_eq, "m0": self.m0, "c1": self.c1, "k0": self.k0, "k2": self.k2}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict) -> FlowSpectrum:
+        out = cls.__new__(cls)
+        out._set(*(arrays[k] for k in ("q_eq", "m0", "c1", "k0", "k2")))
+        return out
+
+    @classmethod
+    def of_case(cls, case, key, build) -> FlowSpectrum:
+        """``build()`` for ``case``, kept on disk by the code of the case and its model and
+        by ``key`` (``vibench._runner.stored_arrays``): every process that runs the case
+        (test workers, bench workers, a second run) linearizes it once between them."""
+        import json
+
+        from vibench._provenance import code_version
+        from vibench._runner import stored_arrays
+
+        code = code_version(type(case), type(case.model))
+        arrays = stored_arrays("spectra", code, [case.name, json.dumps(key, default=repr)],
+                               lambda: build().arrays())
+        return cls.from_arrays(arrays)
 
     def companion(self, u: float) -> np.ndarray:
         """``A(u)`` of ``d/dt (dq, dv) = A (dq, dv)``."""

@@ -20,8 +20,10 @@ supports:
   ``temporal_order``, on cases that declare a ``convergence`` setup (peers,
   which run their own spatial discretization, are left out);
 - ``conservation``: each conservation property the scheme declares for the
-  model (``conserved(model)``): exact momentum maps to ``10 eps`` per step,
-  and a bounded, non-drifting energy.
+  model (``conserved(model)``), on the case's own motion at the smoke nodes
+  (the row check's executable): exact momentum maps to ``10 eps`` per step,
+  and a bounded, non-drifting energy (no secular change over ten times the
+  horizon, see ``check_conservation``).
 
 A deviation known to the scheme is declared on it, with its reason
 (``AbstractScheme.known_deviations``, keyed by check name); the check then
@@ -40,12 +42,15 @@ __all__ = ["CHECKS", "Check", "KnownDeviation", "check_scheme", "checks",
            "parametrize_with_checks"]
 
 EPS = float(np.finfo(float).eps)
-#: frames of the smoke runs and of the order ladder's runs (``_convergence``): a case whose
-#: smoke setup is its convergence setup compiles once for both, and the quick grid's
-#: SE(3) cells take the same executables
-CHECK_FRAMES = 41
-#: frames of the conservation runs (the case's default nodes and motion)
-CONSERVATION_FRAMES = 101
+#: frames of every check's runs (smoke, order ladder, conservation): on the smoke nodes a
+#: scheme compiles one executable per case for all three, and the quick grid's SE(3)
+#: cells take the same executables
+CHECK_FRAMES = 101
+#: the conservation runs: the case's own motion and parameters on its smoke nodes, at a
+#: step inside every smoke setup's explicit limits; the energy check compares
+#: ``CONSERVATION_STEPS`` steps (t = 2, seven periods of free-rod-2d's lowest bending
+#: mode) with ten times as many
+CONSERVATION_DT, CONSERVATION_STEPS = 1e-3, 2000
 ORDER_TOLERANCE = 0.3
 
 
@@ -119,9 +124,11 @@ def check_conservation(scheme: str, case: str) -> None:
     from vibench._runner import Cell, make_case, run_cell
 
     conserved = _registry.scheme(scheme).conserved(make_case(case, None, {}).model)
-    # a momentum claim alone needs no long run; the energy test compares 1e3 and 1e4 steps
-    steps = 1000 if "energy_bounded" in conserved else 200
-    row, _ = run_cell(Cell(case, scheme, steps=steps, dt=1e-4, frames=CONSERVATION_FRAMES))
+    nodes, _ = smoke_setup(case)
+    # a momentum claim alone needs no long run
+    steps = CONSERVATION_STEPS if "energy_bounded" in conserved else 200
+    row, _ = run_cell(Cell(case, scheme, nodes=nodes, steps=steps, dt=CONSERVATION_DT,
+                           frames=CHECK_FRAMES))
     assert row["status"] == "ok", row["reason"]
     # exact momentum maps: round-off per step, accumulated over the steps
     bound = 10 * EPS * steps
@@ -131,15 +138,21 @@ def check_conservation(scheme: str, case: str) -> None:
         if prop in conserved and row.get(col) is not None:
             assert row[col] <= bound, f"{col} = {row[col]:.2e} > {bound:.1e}"
     if "energy_bounded" in conserved:
-        # bounded, not drifting.  Ten times longer, a drift grows the error ten
-        # times; a symplectic scheme's error is dt^p times the change of its
-        # modified energy's correction along the orbit, which on this
-        # large-amplitude (multi-mode) motion is explored slowly, at most
-        # diffusively: below sqrt(10) (measured: 1.1x trapezoidal, 2.3x midpoint)
-        long, _ = run_cell(Cell(case, scheme, steps=10 * steps, dt=1e-4,
-                                frames=CONSERVATION_FRAMES))
-        assert long["energy_error"] <= np.sqrt(10.0) * row["energy_error"]
-        assert abs(long["energy_drift"]) <= long["energy_oscillation"]
+        # bounded, not drifting: a symplectic scheme's energy error has no secular
+        # term (it is dt^p times the change of its modified energy's correction
+        # along the orbit), so over ten times the horizon the least-squares trend is
+        # below the error already seen in the first and below the oscillation about
+        # it.  A drifting scheme's trend grows with the horizon and fails both.  The
+        # maximum itself may still grow as a multi-mode motion explores its torus.
+        long, _ = run_cell(Cell(case, scheme, nodes=nodes, steps=10 * steps,
+                                dt=CONSERVATION_DT, frames=CHECK_FRAMES))
+        assert long["status"] == "ok", long["reason"]
+        trend = abs(long["energy_drift"])
+        assert trend <= row["energy_error"], (
+            f"energy trend {trend:.2e} over {10 * steps} steps > error {row['energy_error']:.2e}"
+            f" over {steps}")
+        assert trend <= long["energy_oscillation"], (
+            f"energy trend {trend:.2e} > oscillation {long['energy_oscillation']:.2e}")
 
 
 #: the checks by name, in the order they run
