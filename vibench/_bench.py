@@ -91,6 +91,7 @@ class _Engine:
         self.store, self.executor, self.keep_history = store, executor, keep_history
         self.version, self.total, self.log = version, total, log
         self.tally = Tally()
+        self.searched = 0
         self.done_here: set[str] = set()
         self.asked: set[str] = set()  # every cell a search asked for
         self.warned = False
@@ -121,6 +122,7 @@ class _Engine:
                     rows = [self.store.get(i) for i in ids]
                     continue
                 rounds[k] = {"ids": ids}
+                self.searched += len(missing)  # cells a search adds to the plan as it goes
                 for batch in batches(missing):
                     flying.append(self._submit(batch, tag=k))
                 return
@@ -205,11 +207,13 @@ class _Engine:
         t.compile_s += row.get("compile_time_s") or 0.0
         t.run_s += row.get("wall_time_s") or 0.0
         elapsed = time.perf_counter() - self.t0
-        eta = ""
-        if t.ran < self.total:
-            eta = f", ~{elapsed / t.ran * (self.total - t.ran):.0f} s left for the planned cells"
+        eta, total = "", self.total + self.searched
+        if t.ran < total:
+            eta = f", ~{elapsed / t.ran * (total - t.ran):.0f} s left for the planned cells"
+        # searches (a bisection) plan their cells as they go: the total grows with them
+        more = "+" if self.searched or t.ran > self.total else ""
         dt = "" if row.get("dt") is None else f" dt={row['dt']:.3g}"
-        self.log(f"[{t.ran}/{self.total}] {cell.study:14s} {cell.case:18s} "
+        self.log(f"[{t.ran}/{total}{more}] {cell.study:14s} {cell.case:18s} "
                  f"{cell.scheme or '(linear theory)':22s}{dt} {row.get('status')} "
                  f"({elapsed:.0f} s{eta})")
 
