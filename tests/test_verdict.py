@@ -64,3 +64,24 @@ def test_an_upper_bound_decides_only_for_its_own_side():
     assert vd.cheaper(vd.Cost(0.5), bound).startswith("undecided")  # RK <= 1 s, var 0.5 s
     assert vd.cheaper(vd.Cost(3.0), vd.Cost(1.0)) == "runge-kutta"
     assert vd.cheaper(bound, vd.Cost(2.0, bound=True)).startswith("undecided")
+
+
+def test_a_bound_at_the_stability_limit_has_a_floor_that_can_decide():
+    # fixed step: the next coarser rung diverged, so the scheme needs at least dt / dt_bad
+    rows = pd.DataFrame({"scheme": "a", "family": "runge-kutta", "rtol": np.nan,
+                         "dt": [4e-3, 1e-3, 5e-4], "status": ["unstable", "ok", "ok"],
+                         "wall_time_s": [np.nan, 1.0, 2.0], "num_steps": [np.nan, 1e3, 2e3],
+                         "err": [np.nan, 1e-5, 1e-6]})
+    assert vd.floor_of(rows.iloc[1], rows) == 0.25
+    assert vd.floor_of(rows.iloc[2], rows) is None  # a coarser rung ran: no floor from it
+    rk = vd.costs(rows, "err", 1e-3).set_index("scheme").loc["a", "cost"]
+    assert rk.bound and rk.floor == 0.25 and rk.least == 0.25
+    assert vd.cheaper(vd.Cost(0.2), rk) == "variational"  # 0.2 s < the least RK could need
+    assert vd.cheaper(vd.Cost(0.3), rk).startswith("undecided")
+    assert vd.cheaper(vd.Cost(0.3, bound=True, floor=1.5), rk) == "runge-kutta"
+    # adaptive: a tenfold tighter tolerance added fewer than STABILITY_BOUND x the steps
+    ada = pd.DataFrame({"scheme": "b", "rtol": [1e-3, 1e-4, 1e-5], "dt": 1e-4,
+                        "status": "ok", "num_steps": [1000, 1100, 2000]})
+    assert vd.floor_of(ada.iloc[0], ada) == 1 / vd.STABILITY_BOUND
+    assert vd.floor_of(ada.iloc[1], ada) is None  # 1e-5 added 1.8x: tolerance-bound
+    assert vd.Cost(1.0, bound=True, floor=0.5).text() == "0.5 - 1 s"

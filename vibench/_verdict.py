@@ -7,10 +7,22 @@ is read off the front: the wall time where the front crosses the target,
 interpolated linearly in ``log(wall)`` against ``log(error)`` between the two
 runs either side of it; a front that is below the target already at its
 cheapest run has that run's wall time as an upper bound ("<="); one that never
-reaches the target has no cost ("not reached").  The verdict compares the
-cheapest scheme of each family at each target; a ratio above 1 means the
-variational family needs more time than the Runge-Kutta one, and a verdict
-that rests on an upper bound on the dearer side is left undecided.
+reaches the target has no cost ("not reached").
+
+An upper bound has a floor where the rows show the scheme cannot run much
+cheaper (``floor_of``): a fixed-step scheme whose next coarser rung was
+unstable or failed needs at least ``dt / dt_failed`` of its cheapest run's
+time (cost in proportion to steps, its stability limit between the two), and
+an adaptive run that is stability-bound (a tenfold tighter tolerance added
+fewer than ``STABILITY_BOUND`` times the steps) needs at least
+``1 / STABILITY_BOUND`` of it (a looser tolerance cannot take it past its
+stability limit).  A bounded cost is then the range ``floor - wall``.
+
+The verdict compares the cheapest scheme of each family at each target; a
+ratio above 1 means the variational family needs more time than the
+Runge-Kutta one.  A family is cheaper where its cost (its upper end) is below
+the other's least possible cost (its floor, or its exact cost); otherwise the
+verdict is left undecided.
 """
 
 from __future__ import annotations
@@ -23,6 +35,9 @@ import pandas as pd
 
 #: the two accuracy targets of the verdicts
 TARGETS = (1e-3, 1e-6)
+#: an adaptive run whose tenfold tighter tolerance added fewer than this factor of steps is
+#: stability-bound (its step is set by the stiff modes): looser tolerances cost the same
+STABILITY_BOUND = 1.2
 
 #: the accuracy axes, in the order the verdicts list them: (column, what it measures)
 AXES = (
@@ -45,12 +60,23 @@ class Cost:
     wall: float | None
     bound: bool = False
     setting: str = ""
+    #: of a bound: the least time the scheme could need (``floor_of``), None if unknown
+    floor: float | None = None
+
+    @property
+    def least(self) -> float:
+        """The least time this cost allows: exact, its floor, or 0 for a bare bound."""
+        if self.wall is None:
+            return math.inf
+        return self.wall if not self.bound else (self.floor or 0.0)
 
     def text(self) -> str:
         if self.wall is None:
             return "not reached"
         from vibench._report import fmt_value
 
+        if self.bound and self.floor is not None:
+            return f"{fmt_value(self.floor)} - {fmt_value(self.wall)} s"
         return ("<= " if self.bound else "") + f"{fmt_value(self.wall)} s"
 
 
@@ -67,8 +93,13 @@ def front(wall: np.ndarray, error: np.ndarray) -> np.ndarray:
     return np.asarray(out, int)
 
 
-def cost_at(wall, error, target: float, settings=None) -> Cost:
-    """The wall time at which the front of ``(wall, error)`` reaches ``target``."""
+def cost_at(wall, error, target: float, settings=None, floors=None) -> Cost:
+    """The wall time at which the front of ``(wall, error)`` reaches ``target``.
+
+    ``floors``: per run, the least fraction of its time the scheme could need to run
+    cheaper than it (``floor_of``; None where unknown), used when the cheapest run
+    already beats the target.
+    """
     wall, error = np.asarray(wall, float), np.asarray(error, float)
     idx = front(wall, error)
     names = list(settings) if settings is not None else [""] * len(wall)
@@ -80,7 +111,9 @@ def cost_at(wall, error, target: float, settings=None) -> Cost:
         return Cost(None)
     k = int(hit[0])
     if k == 0:
-        return Cost(float(w[0]), bound=True, setting=names[idx[0]])
+        frac = None if floors is None else floors[idx[0]]
+        return Cost(float(w[0]), bound=True, setting=names[idx[0]],
+                    floor=None if frac is None else float(w[0]) * frac)
     # between run k-1 (above the target) and run k (at or below it)
     t = (math.log(target) - math.log(e[k - 1])) / (math.log(e[k]) - math.log(e[k - 1]))
     lw = math.log(w[k - 1]) + t * (math.log(w[k]) - math.log(w[k - 1]))
@@ -105,14 +138,50 @@ def axes_of(rows: pd.DataFrame) -> list[tuple[str, str]]:
     return out
 
 
+def floor_of(run: pd.Series, runs: pd.DataFrame) -> float | None:
+    """The least fraction of ``run``'s time the scheme could need to run cheaper, from its
+    other ``runs`` (every status), or None when they do not show one (module docstring).
+
+    Fixed step: the nearest coarser step that was unstable or failed, ``dt / dt_failed``.
+    Adaptive: when a tenfold tighter tolerance than ``run``'s added fewer than
+    ``STABILITY_BOUND`` times its steps, ``1 / STABILITY_BOUND``.
+    """
+    def num(frame, col):
+        if col not in frame:
+            return pd.Series(np.nan, index=frame.index)
+        return pd.to_numeric(frame[col], errors="coerce")
+
+    rtol, dt = num(runs, "rtol"), num(runs, "dt")
+    status = runs["status"].astype(str) if "status" in runs else pd.Series("ok", runs.index)
+    mine_rtol = pd.to_numeric(pd.Series([run.get("rtol")]), errors="coerce").iloc[0]
+    if pd.isna(mine_rtol):
+        mine_dt = pd.to_numeric(pd.Series([run.get("dt")]), errors="coerce").iloc[0]
+        coarser = dt[rtol.isna() & (dt > mine_dt * (1 + 1e-9))]
+        if coarser.empty or not mine_dt > 0:
+            return None
+        nearest = coarser.idxmin()
+        if status[nearest] not in ("unstable", "failed"):
+            return None  # it ran: the scheme is not at its limit here
+        return float(mine_dt / coarser[nearest])
+    steps = num(runs, "num_steps")
+    tighter = steps[status.eq("ok") & np.isclose(rtol, mine_rtol / 10, rtol=1e-6)]
+    mine_steps = pd.to_numeric(pd.Series([run.get("num_steps")]), errors="coerce").iloc[0]
+    if tighter.empty or not mine_steps > 0 or not tighter.iloc[0] < STABILITY_BOUND * mine_steps:
+        return None
+    return 1.0 / STABILITY_BOUND
+
+
 def costs(rows: pd.DataFrame, col: str, target: float) -> pd.DataFrame:
-    """Per scheme: its family and its cost at ``target`` on axis ``col`` (ok runs only)."""
+    """Per scheme: its family and its cost at ``target`` on axis ``col`` (ok runs; the
+    failed ones tell where its cheapest run is near its stability limit)."""
     ok = rows[rows["status"].astype(str).eq("ok")] if "status" in rows.columns else rows
     out = []
     for scheme, g in ok.groupby(ok["scheme"].astype(str), sort=True):
         wall = pd.to_numeric(g["wall_time_s"], errors="coerce").to_numpy()
         err = pd.to_numeric(g[col], errors="coerce").to_numpy()
-        c = cost_at(wall, err, target, [setting_of(r) for _, r in g.iterrows()])
+        every = rows[rows["scheme"].astype(str).eq(scheme)]
+        c = cost_at(wall, err, target, [setting_of(r) for _, r in g.iterrows()],
+                    [floor_of(r, every) for _, r in g.iterrows()])
         out.append({"scheme": scheme, "family": str(g["family"].iloc[0]) if "family" in g
                     else "?", "cost": c})
     return pd.DataFrame(out, columns=["scheme", "family", "cost"])
@@ -128,13 +197,12 @@ def _cheapest(table: pd.DataFrame, family: str) -> tuple[str, Cost] | None:
 
 
 def cheaper(var: Cost, rk: Cost) -> str:
-    """Which family is cheaper, where the costs decide it.  An upper bound ("<=") can
-    only make its own side cheaper: a bounded cost above the other side's leaves the
-    verdict open (the ladder did not reach a run coarse enough to tell)."""
-    ratio = var.wall / rk.wall
-    if ratio < 1 and not rk.bound:
+    """Which family is cheaper, where the costs decide it: one side's cost (an upper end
+    for a bound) below the least the other side could need (``Cost.least``).  Otherwise
+    the ladder did not reach a run coarse enough to tell."""
+    if var.wall < rk.least:
         return "variational"
-    if ratio > 1 and not var.bound:
+    if rk.wall < var.least:
         return "runge-kutta"
     return "undecided (upper bounds: the ladders start below the target)"
 

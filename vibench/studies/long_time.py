@@ -51,7 +51,7 @@ TOLERANCES = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
 ADAPTIVE_DT0 = 1e-4
 #: a tenfold tighter tolerance that adds fewer steps than this factor: the run is
 #: stability-bound (its step is set by the stiff modes), and tighter rungs cost the same
-STABILITY_BOUND = 1.2
+STABILITY_BOUND = verdict.STABILITY_BOUND
 #: an adaptive run takes at most this many times the steps of the finest fixed rung
 #: (the same budget for both kinds of run)
 ADAPTIVE_FACTOR = 2
@@ -264,9 +264,12 @@ class LongTime(AbstractStudy):
                  "target, from the long-time work-precision runs (the `long-time` study): the "
                  "cheapest variational and the cheapest Runge-Kutta scheme, each at the wall "
                  "time where its front of runs reaches the target (interpolated between "
-                 "rungs; '<=' where its cheapest run is already below it), and the ratio "
-                 "of the two (below 1: the variational scheme is cheaper; '~': a ratio of "
-                 "upper bounds)."),
+                 "rungs; '<=' where its cheapest run is already below it; 'a - b' where "
+                 "that run is also at the scheme's stability limit, its next coarser rung "
+                 "unstable or its adaptive steps stability-bound, so that no run costs much "
+                 "less than a), and the ratio of the two (below 1: the variational scheme "
+                 "is cheaper; '~': a ratio involving an upper bound). A family is named "
+                 "cheaper only where its cost is below the least the other could need."),
             Table(pd.DataFrame(table)),
             Para(EQUIVALENCE_NOTE),
         ]
