@@ -278,6 +278,14 @@ class SpatialTube(AbstractModel):
         return flow_coefficients(prm)
 
     def lagrangian(self, q, v, prm):
+        """The Lagrangian, traced once per model shape in a process (``jitted``): every
+        derivative the schemes, the invariants and the linear theory take starts from the
+        same trace instead of tracing the strains again."""
+        from vibench._compiled import jitted
+
+        return jitted(self, "_lagrangian")(q, v, prm)
+
+    def _lagrangian(self, q, v, prm):
         quat, r = self.nodes_of(q)
         omega, rdot = self.rates_of(v)
         h, w = self.h(prm), self.weights()
