@@ -24,8 +24,8 @@ EPS = float(np.finfo(float).eps)
 
 
 def _paired_runs(name, nodes, dt, params=None, steps=CONSERVATION_STEPS, frames=CHECK_FRAMES):
-    """(On the conformance suite's smoke nodes and frames: its executables, compiled once.)"""
-    """spacetime-vi from the case's state, symplectic-euler from the shifted momentum."""
+    """spacetime-vi from the case's state, symplectic-euler from the shifted momentum
+    (by default the conformance suite's conservation runs: its executables, compiled once)."""
     case = make_case(name, nodes, params or {})
     model = case.model
     prm = {k: jnp.asarray(v, jnp.float64) for k, v in case.model_params().items()}

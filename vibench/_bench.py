@@ -211,7 +211,7 @@ class _Engine:
         if t.ran < total:
             eta = f", ~{elapsed / t.ran * (total - t.ran):.0f} s left for the planned cells"
         # searches (a bisection) plan their cells as they go: the total grows with them
-        more = "+" if self.searched or t.ran > self.total else ""
+        more = "+" if self.searched else ""
         dt = "" if row.get("dt") is None else f" dt={row['dt']:.3g}"
         self.log(f"[{t.ran}/{total}{more}] {cell.study:14s} {cell.case:18s} "
                  f"{cell.scheme or '(linear theory)':22s}{dt} {row.get('status')} "

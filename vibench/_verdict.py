@@ -146,16 +146,16 @@ def floor_of(run: pd.Series, runs: pd.DataFrame) -> float | None:
     Adaptive: when a tenfold tighter tolerance than ``run``'s added fewer than
     ``STABILITY_BOUND`` times its steps, ``1 / STABILITY_BOUND``.
     """
-    def num(frame, col):
-        if col not in frame:
-            return pd.Series(np.nan, index=frame.index)
-        return pd.to_numeric(frame[col], errors="coerce")
+    from vibench._report import floats
 
-    rtol, dt = num(runs, "rtol"), num(runs, "dt")
+    def mine(col):
+        return floats(run.to_frame().T, col).iloc[0]
+
+    rtol, dt = floats(runs, "rtol"), floats(runs, "dt")
     status = runs["status"].astype(str) if "status" in runs else pd.Series("ok", runs.index)
-    mine_rtol = pd.to_numeric(pd.Series([run.get("rtol")]), errors="coerce").iloc[0]
+    mine_rtol = mine("rtol")
     if pd.isna(mine_rtol):
-        mine_dt = pd.to_numeric(pd.Series([run.get("dt")]), errors="coerce").iloc[0]
+        mine_dt = mine("dt")
         coarser = dt[rtol.isna() & (dt > mine_dt * (1 + 1e-9))]
         if coarser.empty or not mine_dt > 0:
             return None
@@ -163,9 +163,9 @@ def floor_of(run: pd.Series, runs: pd.DataFrame) -> float | None:
         if status[nearest] not in ("unstable", "failed"):
             return None  # it ran: the scheme is not at its limit here
         return float(mine_dt / coarser[nearest])
-    steps = num(runs, "num_steps")
+    steps = floats(runs, "num_steps")
     tighter = steps[status.eq("ok") & np.isclose(rtol, mine_rtol / 10, rtol=1e-6)]
-    mine_steps = pd.to_numeric(pd.Series([run.get("num_steps")]), errors="coerce").iloc[0]
+    mine_steps = mine("num_steps")
     if tighter.empty or not mine_steps > 0 or not tighter.iloc[0] < STABILITY_BOUND * mine_steps:
         return None
     return 1.0 / STABILITY_BOUND
