@@ -18,7 +18,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import vibench._jax  # noqa: F401, I001  (before diffrax: equinox reads EQX_ON_ERROR on import)
 from vibench import Trajectory
 from vibench._compiled import compiled, timed
 from vibench._interfaces import AbstractCase, AbstractScheme

@@ -12,8 +12,6 @@ import diffrax
 import optimistix
 from vibench.schemes._diffrax_base import DiffraxScheme
 
-import vibench._jax  # noqa: F401, I001  (before diffrax: equinox reads EQX_ON_ERROR on import)
-
 #: unknowns up to which a dense implicit stage is cheap enough for any bench cell
 DENSE_CHEAP = 12
 
