@@ -91,7 +91,8 @@ def test_labelled_and_reduced_models_agree():
     prm = {k: jnp.asarray(v) for k, v in case.model_params().items()}
     q, v = case.initial_state()
     v = v + 0.1 * np.sin(np.arange(v.size))  # any velocity; project it onto the constraints
-    v = np.asarray(m.velocity(q, m.momentum(q, v, prm), prm))
+    # compiled, not op by op: each primitive run eagerly is compiled on its own
+    v = np.asarray(jax.jit(m.velocity)(q, jax.jit(m.momentum)(q, v, prm), prm))
     n = red.n_dof
     lag, lag_red = jax.jit(m.lagrangian), jax.jit(red.lagrangian)
     assert np.isclose(float(lag(q, v, prm)), float(lag_red(q[:n], v[:n], prm)), rtol=1e-12)

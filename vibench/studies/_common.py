@@ -19,6 +19,15 @@ TUBE_NODES = 12
 FLUTTER_BETA = 0.2
 
 
+def quick_rod() -> tuple[int, int]:
+    """``(nodes, frames)`` of the quick grid's free-rod runs: the conformance suite's smoke
+    nodes and frames, so that the regression gate's rod cells load the executables the
+    tests compiled (the persistent cache) instead of compiling their own."""
+    from vibench.conformance import CHECK_FRAMES, smoke_setup
+
+    return smoke_setup("free-rod-2d")[0], CHECK_FRAMES
+
+
 @functools.cache
 def flutter_speed(nodes: int = TUBE_NODES, beta: float = FLUTTER_BETA) -> float:
     """Critical speed of the cantilever's own linearization in the ``TUBE`` setup."""

@@ -19,6 +19,7 @@ from vibench import _report as rp
 from vibench._report import Heading, Image, Para, Table
 from vibench._runner import Cell
 from vibench._study import AbstractStudy, Plan
+from vibench.studies._common import quick_rod
 
 CONVERGENCE_COLUMNS = [
     "scheme", "nodes", "dt", "rtol", "status", "error_vs_reference", "wall_time_s", "num_steps",
@@ -60,31 +61,33 @@ class Convergence(AbstractStudy):
     timing: ClassVar[bool] = True
 
     def _setup(self, plan: Plan):
+        """``(nodes, horizon, ladder, tolerances, frames)``."""
         if plan.quick:
-            return 8, 0.05, LADDER[:2], (1e-4, 1e-8)
-        return NODES, HORIZON, LADDER, TOLERANCES
+            nodes, frames = quick_rod()
+            return nodes, 0.05, LADDER[:2], (1e-4, 1e-8), frames
+        return NODES, HORIZON, LADDER, TOLERANCES, FRAMES
 
     def cells(self, plan: Plan) -> list[Cell]:
-        nodes, horizon, ladder, _ = self._setup(plan)
+        nodes, horizon, ladder, _, frames = self._setup(plan)
         repeats = 1 if plan.quick else 2
         return [Cell(CASE, s.name, nodes=nodes, dt=horizon / k, steps=k, reference=True,
-                     repeats=repeats, study=self.name, frames=FRAMES)
+                     repeats=repeats, study=self.name, frames=frames)
                 for s in plan.supporting(CASE, nodes) for k in ladder
                 if s.within_budget(plan.case(CASE, nodes), k)]
 
     def searches(self, plan: Plan):
-        nodes, horizon, _, tols = self._setup(plan)
+        nodes, horizon, _, tols, frames = self._setup(plan)
         case = plan.case(CASE, nodes)
-        return [self._tolerances(s, case, horizon, tols, 1 if plan.quick else 2)
+        return [self._tolerances(s, case, horizon, tols, 1 if plan.quick else 2, frames)
                 for s in plan.supporting(CASE, nodes, where=lambda s: s.adaptive)]
 
-    def _tolerances(self, scheme, case, horizon, tols, repeats):
+    def _tolerances(self, scheme, case, horizon, tols, repeats, frames):
         nodes = case.nodes
         cap = min(ADAPTIVE_STEPS, scheme.step_budget(case) or ADAPTIVE_STEPS)
         for k, tol in enumerate(tols):
             (row,) = yield [Cell(CASE, scheme.name, nodes=nodes, dt=horizon / 500, steps=500,
                                  rtol=tol, atol=tol, reference=True, repeats=repeats,
-                                 study=self.name, frames=FRAMES, max_steps=2 * cap)]
+                                 study=self.name, frames=frames, max_steps=2 * cap)]
             taken = row.get("num_steps")
             if row.get("status") != "ok" or not taken or k + 1 == len(tols):
                 return

@@ -18,7 +18,7 @@ from vibench import _report as rp
 from vibench._report import Heading, Image, Para, Table
 from vibench._runner import Cell
 from vibench._study import AbstractStudy, Plan
-from vibench.studies._common import TUBE, TUBE_NODES, budget_steps
+from vibench.studies._common import TUBE, TUBE_NODES, budget_steps, quick_rod
 
 LONG_COLUMNS = [
     "scheme", "nodes", "dt", "steps", "status", "wall_time_s", "compile_time_s", "energy_error",
@@ -106,9 +106,13 @@ class Long(AbstractStudy):
     histories: ClassVar[bool] = True
 
     def cells(self, plan: Plan) -> list[Cell]:
-        rod = {"nodes": 8, "steps": 400} if plan.quick else {}
+        rod, stretch3 = {}, {}
+        if plan.quick:  # the rods at the conformance suite's nodes and frames
+            nodes, frames = quick_rod()
+            rod = {"nodes": nodes, "steps": 400, "frames": frames}
+            stretch3 = {"steps": 500, "frames": frames}
         cells = case_cells(plan, self.name, "free-rod-2d", **rod)
-        cells += case_cells(plan, self.name, "stretch3", steps=500 if plan.quick else None)
+        cells += case_cells(plan, self.name, "stretch3", **stretch3)
         nodes, steps = (6, 200) if plan.quick else (TUBE_NODES, 3000)
         for case in TUBE_CASES:
             if plan.quick and case != "cantilever-flutter":

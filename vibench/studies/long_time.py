@@ -24,7 +24,7 @@ from vibench import _verdict as verdict
 from vibench._report import Heading, Image, Para, Table
 from vibench._runner import Cell
 from vibench._study import AbstractStudy, Plan
-from vibench.studies._common import TUBE, TUBE_NODES, flutter_speed
+from vibench.studies._common import TUBE, TUBE_NODES, flutter_speed, quick_rod
 
 #: the lowest free-free bending mode of the unit beam: omega = x1^2 with x1 the first
 #: positive root of cos(x) cosh(x) = 1 (EI = rhoA = L = 1)
@@ -158,7 +158,7 @@ def long_time_blocks(case: str, rows: pd.DataFrame) -> list:
 
 
 def ladder(plan: Plan, study: str, case: str, nodes: int, params, t_final: float,
-           dts) -> list[Cell]:
+           dts, frames: int = FRAMES) -> list[Cell]:
     """Every supporting fixed-step scheme over the steps ``dts``, within its budget."""
     if not plan.has_case(case):
         return []
@@ -169,12 +169,12 @@ def ladder(plan: Plan, study: str, case: str, nodes: int, params, t_final: float
             steps = int(round(t_final / dt))
             if s.within_budget(inst, steps):
                 out.append(Cell(case, s.name, nodes=nodes, dt=dt, steps=steps, params=params,
-                                reference=True, frames=FRAMES, study=study))
+                                reference=True, frames=frames, study=study))
     return out
 
 
 def tolerances(plan: Plan, study: str, case: str, nodes: int, params, t_final: float, tols,
-               max_steps: int, min_steps: int):
+               max_steps: int, min_steps: int, frames: int = FRAMES):
     """Per adaptive scheme, a search down ``tols``: each run takes at most ``max_steps``
     steps (or the scheme's budget; beyond it the run fails), and the search stops where
     the next rung would take more, predicted from the last one by the declared order
@@ -190,7 +190,7 @@ def tolerances(plan: Plan, study: str, case: str, nodes: int, params, t_final: f
         for k, tol in enumerate(tols):
             (row,) = yield [Cell(case, s.name, nodes=nodes, dt=ADAPTIVE_DT0,
                                  steps=int(round(t_final / ADAPTIVE_DT0)), params=params,
-                                 rtol=tol, atol=tol, reference=True, frames=FRAMES,
+                                 rtol=tol, atol=tol, reference=True, frames=frames,
                                  study=study, max_steps=cap)]
             taken = row.get("num_steps")
             if row.get("status") != "ok" or not taken or k + 1 == len(tols):
@@ -224,9 +224,13 @@ class LongTime(AbstractStudy):
     order: ClassVar[int] = 90
     timing: ClassVar[bool] = True
 
+    def _frames(self, plan: Plan) -> int:
+        return quick_rod()[1] if plan.quick else FRAMES
+
     def _cases(self, plan: Plan):
-        if plan.quick:  # the rod only, one rung each
-            return [("free-rod-2d", 8, STIFF, STIFF_T / 100, STIFF_DTS[2:3], TOLERANCES[2:3])]
+        if plan.quick:  # the rod only, one rung each, at the conformance suite's nodes
+            return [("free-rod-2d", quick_rod()[0], STIFF, STIFF_T / 100, STIFF_DTS[2:3],
+                     TOLERANCES[2:3])]
         # tolerances from loose to tight: the first rung of the search is its cheapest
         out = [("free-rod-2d", STIFF_NODES, STIFF, STIFF_T, STIFF_DTS, TOLERANCES),
                ("free-rod-2d", STIFF64_NODES, STIFF, STIFF64_T, STIFF64_DTS, TOLERANCES)]
@@ -238,13 +242,14 @@ class LongTime(AbstractStudy):
 
     def cells(self, plan: Plan) -> list[Cell]:
         return [c for case, nodes, params, t, dts, _ in self._cases(plan)
-                for c in ladder(plan, self.name, case, nodes, params, t, dts)]
+                for c in ladder(plan, self.name, case, nodes, params, t, dts,
+                                self._frames(plan))]
 
     def searches(self, plan: Plan):
         return [s for case, nodes, params, t, dts, tols in self._cases(plan)
                 for s in tolerances(plan, self.name, case, nodes, params, t, tols,
                                     ADAPTIVE_FACTOR * int(round(t / min(dts))),
-                                    int(round(t / max(dts))))]
+                                    int(round(t / max(dts))), self._frames(plan))]
 
     def blocks(self, rows, store):
         blocks: list = []

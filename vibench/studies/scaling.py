@@ -17,12 +17,10 @@ from vibench import _report as rp
 from vibench._report import Heading, Image, Para, Table
 from vibench._runner import Cell
 from vibench._study import AbstractStudy, Plan
-from vibench.studies._common import budget_steps
+from vibench.studies._common import budget_steps, quick_rod
 
 CASE = "free-rod-2d"
 NODES = (32, 128, 512)
-#: the quick grid: the convergence study's rod (the same executables)
-QUICK_NODES = (8,)
 DT, STEPS = 1e-5, 1000
 #: the table's cost ratios are to this scheme's time per step at this node count
 SCALING_REF_SCHEME, SCALING_REF_NODES = "diffrax-tsit5", 128
@@ -112,7 +110,8 @@ class Scaling(AbstractStudy):
     timing: ClassVar[bool] = True
 
     def cells(self, plan: Plan) -> list[Cell]:
-        nodes = QUICK_NODES if plan.quick else NODES
+        # the quick grid: the convergence study's rod (the same executables)
+        nodes, frames = ((quick_rod()[0],), quick_rod()[1]) if plan.quick else (NODES, 2)
         steps = 100 if plan.quick else STEPS
         out = []
         for n in nodes:
@@ -120,7 +119,7 @@ class Scaling(AbstractStudy):
             for s in plan.supporting(CASE, n):
                 k = budget_steps(s, case, steps)
                 if s.within_budget(case, k):
-                    out.append(Cell(CASE, s.name, nodes=n, dt=DT, steps=k, frames=2,
+                    out.append(Cell(CASE, s.name, nodes=n, dt=DT, steps=k, frames=frames,
                                     study=self.name))
         return out
 
