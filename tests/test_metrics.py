@@ -71,3 +71,33 @@ def test_a_blown_up_run_reports_the_step_not_the_frame():
     q = np.array([[1.0], [2.0], [1e9]])
     traj = _blowup(Trajectory(t=np.array([0.0, 0.1, 0.2]), q=q, p=q), dt=0.01)
     assert traj.status == "unstable" and traj.failed_step == 20
+
+
+def test_configuration_errors_split_rotations_from_positions():
+    q_ref = np.zeros(6)
+    q = np.array([3e-3, 1e-6, -2e-6, -4e-3, 5e-7, 0.0])  # (theta, x, y) x 2
+    rot = np.arange(6) % 3 == 0
+    out = mt.configuration_errors(q, q_ref, rot)
+    assert out == {"error_vs_reference": 4e-3, "position_error": 2e-6, "rotation_error": 4e-3}
+    # a model without rotations has no rotation error, one of rotations only no position error
+    assert mt.configuration_errors(q, q_ref, np.zeros(6, bool))["rotation_error"] is None
+    assert mt.configuration_errors(q, q_ref, np.ones(6, bool))["position_error"] is None
+
+
+@pytest.mark.parametrize(("name", "nodes", "params", "per_node"), [
+    ("free-rod-2d", 5, {}, 1), ("cantilever-flutter", 5, {}, 1), ("stretch3", None, {}, 0),
+    ("free-rod-3d", 4, {}, 4), ("garden-hose-3d", 4, {}, 4), ("fluid-ring", 6, {}, 4)])
+def test_rotation_coordinates_are_the_angles_and_quaternions(name, nodes, params, per_node):
+    from vibench._runner import make_case
+
+    case = make_case(name, nodes, params)
+    mask = case.model.rotation_coordinates()
+    q, _ = case.initial_state()
+    assert mask.shape == (case.model.n_coords,) == q.shape
+    if per_node == 4:  # unit quaternions: the masked entries have norm 1 per node
+        quats = q[mask].reshape(-1, 4)
+        np.testing.assert_allclose(np.linalg.norm(quats, axis=1), 1.0, rtol=1e-12)
+    elif per_node == 1:  # one angle per moving node, the rest positions (and labels)
+        assert 0 < mask.sum() < (~mask).sum()
+    else:
+        assert not mask.any()

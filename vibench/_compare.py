@@ -34,7 +34,8 @@ from vibench._results import ResultStore
 INVARIANTS = ("momentum_error", "angular_momentum_error", "fluid_momentum_error",
               "volume_error", "rotation_drift")
 INVARIANT_FACTOR, INVARIANT_FLOOR = 10.0, 1e-12
-ERRORS = ("energy_error", "energy_balance_error", "energy_drift", "error_vs_reference")
+ERRORS = ("energy_error", "energy_balance_error", "energy_drift", "error_vs_reference",
+          "position_error", "rotation_error")
 ERROR_FACTOR, ERROR_FLOOR = 2.0, 1e-10
 U_CRITICAL_REL = 1e-6
 ORDER_DROP = 0.3

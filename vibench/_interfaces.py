@@ -170,6 +170,12 @@ class AbstractModel(abc.ABC):
         """``max | |quaternion| - 1 |`` (models with rotations) or None."""
         return None
 
+    def rotation_coordinates(self) -> np.ndarray:
+        """Which entries of ``q`` are rotations (angles, quaternions): a bool mask of
+        length ``n_coords``.  The configuration error is reported for them apart from
+        the positions and fluid labels (``position_error``, ``rotation_error``)."""
+        return np.zeros(self.n_coords, dtype=bool)
+
     def coordinate_size(self, q):
         """Magnitude of the coordinate behind each tangent direction (its round-off scale)."""
         import jax.numpy as jnp

@@ -111,3 +111,15 @@ def prony_rates(t: np.ndarray, y: np.ndarray, order: int = 2, floor: float = 1e-
 
 def max_norm_error(q: np.ndarray, q_ref: np.ndarray) -> float:
     return float(np.max(np.abs(np.asarray(q) - np.asarray(q_ref))))
+
+
+def configuration_errors(q: np.ndarray, q_ref: np.ndarray, rotations: np.ndarray) -> dict:
+    """Max-norm errors of a final configuration: all of it (``error_vs_reference``), its
+    positions and fluid labels (``position_error``) and its rotations (``rotation_error``;
+    None where the model has none).  A rod's rotations carry its shear-rotation mode,
+    often unresolved at the bench's steps, which the positions do not show."""
+    err = np.abs(np.asarray(q, float) - np.asarray(q_ref, float))
+    rot = np.asarray(rotations, bool)
+    return {"error_vs_reference": float(np.max(err)),
+            "position_error": float(np.max(err[~rot])) if (~rot).any() else None,
+            "rotation_error": float(np.max(err[rot])) if rot.any() else None}

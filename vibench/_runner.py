@@ -374,8 +374,9 @@ def run_cell(cell: Cell) -> tuple[dict[str, Any], pd.DataFrame]:
         return {k: _plain(v) for k, v in _failed(row, err, "diagnostics").items()}, history
     if cell.reference and traj.status == "ok":
         try:
-            row["error_vs_reference"] = mt.max_norm_error(traj.q[-1], reference_solution(
-                case, dt * steps))
+            row.update(mt.configuration_errors(
+                traj.q[-1], reference_solution(case, dt * steps),
+                case.model.rotation_coordinates()))
         except Exception as err:
             return {k: _plain(v) for k, v in _failed(row, err, "reference").items()}, history
     try:

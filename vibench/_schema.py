@@ -44,6 +44,8 @@ COLUMNS: dict[str, str] = {
     "volume_error": "volume / constraint residual (fluid models with a volume constraint)",
     "rotation_drift": "max_t max_i | |quaternion_i| - 1 | (models with rotations)",
     "error_vs_reference": "max-norm error of the final configuration against a reference run",
+    "position_error": "the same over the positions and fluid labels only",
+    "rotation_error": "the same over the rotations only (angles; quaternion components)",
     "newton_iterations": "mean Newton iterations per step (implicit schemes)",
     "jacobian_updates": "mean Jacobian evaluations + factorizations per step (implicit schemes)",
     "num_steps": "steps actually taken (adaptive runs may differ from 'steps')",

@@ -44,6 +44,8 @@ AXES = (
     ("energy_error", "energy"),
     ("energy_balance_error", "energy balance"),
     ("error_vs_reference", "configuration"),
+    ("position_error", "positions and labels"),
+    ("rotation_error", "rotations"),
     ("momentum_error", "linear momentum"),
     ("angular_momentum_error", "angular momentum"),
     ("fluid_momentum_error", "fluid momentum"),

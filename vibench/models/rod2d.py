@@ -81,6 +81,9 @@ class PlanarRod(AbstractModel):
     def blocks(self):
         return np.arange(self.n_dof).reshape(self.nodes, 3)
 
+    def rotation_coordinates(self) -> np.ndarray:
+        return np.arange(self.n_dof) % 3 == 0  # (theta, x, y) per node
+
     # --- structured overrides (tests compare them with the AD defaults) ---
     def mass_matrix(self, q, prm):
         return jnp.diag(self.mass_diagonal(prm))

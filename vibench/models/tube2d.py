@@ -243,6 +243,12 @@ class PlanarTube(AbstractModel):
     def reduced(self) -> PlanarTube:
         return PlanarTube(self.nodes, self.inlet, self.outlet, labels=False)
 
+    def rotation_coordinates(self) -> np.ndarray:
+        """The free nodes' angles (``theta`` of ``(theta, x, y)``); labels are not."""
+        out = np.zeros(self.n_dof, dtype=bool)
+        out[: self.n_rod] = self.free_index % 3 == 0
+        return out
+
     def transverse_index(self) -> np.ndarray:
         """Positions in q of the nodes' y coordinates (the transverse deflection)."""
         return np.nonzero(self.free_index % 3 == 2)[0]

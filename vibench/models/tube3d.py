@@ -182,6 +182,12 @@ class SpatialTube(AbstractModel):
         out = jnp.concatenate([torque, jnp.zeros_like(torque)], axis=1).reshape(-1)
         return jnp.concatenate([out, jnp.zeros(self.n_labels)])
 
+    def rotation_coordinates(self) -> np.ndarray:
+        """Each moving node's quaternion (the first four of its seven coordinates)."""
+        out = np.zeros(self.n_coords, dtype=bool)
+        out[: 7 * self.moving] = np.arange(7 * self.moving) % 7 < 4
+        return out
+
     def rotation_drift(self, q):
         g, _ = self._split(q, 7)
         return jnp.max(jnp.abs(jnp.linalg.norm(g[:, :4], axis=1) - 1.0))

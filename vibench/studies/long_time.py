@@ -140,7 +140,8 @@ def long_time_blocks(case: str, rows: pd.DataFrame) -> list:
               plots.axes_chart(rows, axes, title, verdict.TARGETS)),
         Para("Every scheme" + (f" to t = {horizon}" if horizon else "") + ": each accuracy "
              "axis the case has (the " + what + ", the error of the configuration at "
-             "t_final against a Dopri8 reference at rtol = atol = 1e-12, and the "
+             "t_final against a Dopri8 reference at rtol = atol = 1e-12, all of it and "
+             "its positions and fluid labels and its rotations apart, and the "
              "invariants) against wall time, compile excluded; fixed steps solid, adaptive "
              "tolerances dashed, the targets "
              + " and ".join(f"{t:g}" for t in verdict.TARGETS) + " dotted."),
