@@ -469,3 +469,35 @@ def test_stiffness_table_has_each_scheme_and_the_two_limits():
     assert list(table["scheme"]) == ["spacetime-vi", "(h / c_axial)", "(2 / omega_max)"]
     assert list(table.columns) == ["scheme", "EA=100", "EA=10000"]
     assert table.iloc[0, 1] == 2e-4
+
+
+def _drive(search, statuses, steps):
+    """Run a search generator on scripted rows; return the tolerances it asked for."""
+    asked = []
+    try:
+        (cell,) = next(search)
+        for status, taken in zip(statuses, steps, strict=False):
+            asked.append(cell.rtol)
+            (cell,) = search.send([{"status": status, "num_steps": taken}])
+    except StopIteration:
+        pass
+    return asked
+
+
+@pytest.mark.parametrize(("statuses", "steps", "expect"), [
+    # a diverged loose rung goes on; the first accurate rungs, then stability-bound: stop
+    (["unstable", "ok", "ok", "ok"], [90_000, 100_000, 110_000, 120_000], [1e-3, 1e-4, 1e-5]),
+    # a rung at the step cap ends the search: tighter tolerances take more steps
+    (["failed", "ok"], [40_000, 10_000], [1e-3]),
+    # accurate rungs whose steps grow with the tolerance run down the ladder
+    (["ok"] * 6, [1000, 2000, 4000, 8000, 16000, 32000], [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8]),
+])
+def test_the_tolerance_search_passes_a_diverged_rung_and_stops_at_the_cap(statuses, steps,
+                                                                          expect):
+    from vibench._bench import make_plan
+    from vibench.studies.long_time import TOLERANCES, tolerances
+
+    plan = make_plan(quick=False, schemes=["diffrax-tsit5"])
+    (search,) = tolerances(plan, "long-time", "free-rod-2d", 16, (), 1.0, TOLERANCES,
+                           max_steps=10**7, min_steps=100)
+    assert _drive(search, statuses, steps) == expect

@@ -179,7 +179,10 @@ def tolerances(plan: Plan, study: str, case: str, nodes: int, params, t_final: f
     """Per adaptive scheme, a search down ``tols``: each run takes at most ``max_steps``
     steps (or the scheme's budget; beyond it the run fails), and the search stops where
     the next rung would take more, predicted from the last one by the declared order
-    (steps ~ tol^(-1 / (p + 1)))."""
+    (steps ~ tol^(-1 / (p + 1))).  A rung that diverged goes on to the next: a loose
+    tolerance lets an explicit pair's step sit at its stability limit on the stiff modes
+    and their energy grow, a tighter one may hold them; a rung that failed (the step
+    cap) or is the last ends the search."""
     if not plan.has_case(case):
         return []
     inst = plan.case(case, nodes, params)
@@ -194,11 +197,13 @@ def tolerances(plan: Plan, study: str, case: str, nodes: int, params, t_final: f
                                  rtol=tol, atol=tol, reference=True, frames=frames,
                                  study=study, max_steps=cap)]
             taken = row.get("num_steps")
-            if row.get("status") != "ok" or not taken or k + 1 == len(tols):
+            if k + 1 == len(tols) or not taken or row.get("status") not in ("ok", "unstable"):
                 return
             if taken * (tol / tols[k + 1]) ** (1.0 / (s.temporal_order + 1)) > cap:
                 return
-            if k and taken < STABILITY_BOUND * last:
+            if row.get("status") == "unstable":
+                continue  # no step count of an accurate run to compare the next with
+            if last and taken < STABILITY_BOUND * last:
                 return  # the step is set by stability, not the tolerance: rungs repeat
             last = taken
 
