@@ -110,8 +110,11 @@ class Scaling(AbstractStudy):
     timing: ClassVar[bool] = True
 
     def cells(self, plan: Plan) -> list[Cell]:
-        # the quick grid: the convergence study's rod (the same executables)
-        nodes, frames = ((quick_rod()[0],), quick_rod()[1]) if plan.quick else (NODES, 2)
+        if plan.quick:  # the convergence study's rod (the same executables)
+            rod, frames = quick_rod()
+            nodes = (rod,)
+        else:
+            nodes, frames = NODES, 2
         steps = 100 if plan.quick else STEPS
         out = []
         for n in nodes:
