@@ -85,7 +85,16 @@ def test_declared_blocks_hold_and_colored_products_recover_the_jacobian(name, no
     f = _coupled(model, prm, m, base)
     blocked = pattern.wrap(f)
     y = pattern.to_blocks(z)
-    dense = np.asarray(jax.jit(jax.jacfwd(blocked))(y)).reshape(y.size, y.size)
+    # one compiled executable gives both: the Jacobian's products with a batch of 3 b
+    # seeds (what ``pattern.jacobian`` takes), fed the colored seeds and then the
+    # identity's columns, 3 b at a time (the dense Jacobian, by forward mode)
+    products = jax.jit(lambda y, seeds: jax.vmap(jax.linearize(blocked, y)[1])(seeds))
+    eye = np.eye(y.size).reshape(y.size, *y.shape)
+    batch = pattern.seeds.shape[0]
+    eye = np.concatenate([eye, np.zeros((-y.size % batch, *y.shape))])
+    cols = np.concatenate([np.asarray(products(y, eye[k:k + batch]))
+                           for k in range(0, len(eye), batch)])[: y.size]
+    dense = cols.reshape(y.size, y.size).T
     band = np.zeros_like(dense, dtype=bool)
     b = pattern.b
     for k in range(pattern.nb):
@@ -93,7 +102,11 @@ def test_declared_blocks_hold_and_colored_products_recover_the_jacobian(name, no
         band[k * b:(k + 1) * b, lo:hi] = True
     scale = np.abs(dense).max()
     assert np.abs(dense[~band]).max(initial=0.0) <= 1e-14 * scale, "coupling beyond neighbours"
-    recovered = pattern.dense(jax.jit(lambda y: pattern.jacobian(blocked, y))(y))
+    recovered = pattern.dense(pattern._split(products(y, jnp.asarray(pattern.seeds))))
+    if not model.lie:  # the schemes' own call gives the same blocks (a planar model compiles
+        # in about a second; the SE(3) ones run it in every implicit conformance row)
+        own = pattern.dense(jax.jit(lambda y: pattern.jacobian(blocked, y))(y))
+        np.testing.assert_allclose(own, recovered, rtol=0, atol=1e-14 * scale)
     np.testing.assert_allclose(recovered, dense, rtol=0, atol=1e-12 * scale)
 
 
