@@ -21,27 +21,34 @@ from vibench.models.tube3d import SpatialTube
 _POS = {"low": 0.0, "low_inclusive": False}
 
 
-def _quaternions(rotvecs: np.ndarray) -> np.ndarray:
+@functools.cache
+def _compiled_lie():
+    """``exp`` and the segments' rotated strains, compiled: run op by op, each primitive
+    of ``vibench._lie`` would be compiled on its own for every shape."""
+    import jax
+
     from vibench import _lie
 
-    return np.array(_lie.exp(np.asarray(rotvecs, np.float64)))
+    return {"exp": jax.jit(_lie.exp), "rotate": jax.jit(_lie.rotate),
+            "multiply": jax.jit(_lie.multiply),
+            "segments": jax.jit(lambda a, b, g: _lie.rotate(_lie.midpoint(a, b), g))}
+
+
+def _quaternions(rotvecs: np.ndarray) -> np.ndarray:
+    return np.array(_compiled_lie()["exp"](np.asarray(rotvecs, np.float64)))
 
 
 def _centreline(quat: np.ndarray, h: float, gamma: np.ndarray) -> np.ndarray:
     """Positions whose discrete shear-stretch strain is ``gamma`` (body frame) everywhere."""
-    from vibench import _lie
-
-    mid = np.asarray(_lie.midpoint(quat[:-1], quat[1:]))
-    seg = h * np.asarray(_lie.rotate(mid, np.broadcast_to(gamma, (len(mid), 3))))
+    gamma = np.broadcast_to(np.asarray(gamma, np.float64), (len(quat) - 1, 3))
+    seg = h * np.asarray(_compiled_lie()["segments"](quat[:-1], quat[1:], gamma))
     return np.concatenate([np.zeros((1, 3)), np.cumsum(seg, axis=0)])
 
 
 def _rigid_velocity(quat, r, v0, spin):
     """Body angular velocities and node velocities of the rigid motion ``(v0, spin)``."""
-    from vibench import _lie
-
     conj = quat * np.array([1.0, -1.0, -1.0, -1.0])
-    omega = np.asarray(_lie.rotate(conj, np.broadcast_to(spin, r.shape)))
+    omega = np.asarray(_compiled_lie()["rotate"](conj, np.broadcast_to(spin, r.shape)))
     return omega, v0 + np.cross(spin, r)
 
 
@@ -318,9 +325,7 @@ class FluidRing(AbstractCase):
         slope = -2.0 * a * np.sin(2.0 * phi) / radius
         quat = _quaternions(np.stack([0.0 * phi, 0.0 * phi, phi + np.pi / 2], axis=1))
         tilt = _quaternions(np.stack([0.0 * phi, -np.arctan(slope), 0.0 * phi], axis=1))
-        from vibench import _lie
-
-        return np.asarray(_lie.multiply(quat, tilt)), r
+        return np.asarray(_compiled_lie()["multiply"](quat, tilt)), r
 
     def _base_params(self):
         p = self.params
@@ -332,10 +337,11 @@ class FluidRing(AbstractCase):
     def _volume(self) -> float:
         import jax.numpy as jnp
 
+        from vibench._compiled import jitted
+
         quat, r = self._shape()
         prm = {k: jnp.asarray(v, jnp.float64) for k, v in self._base_params().items()}
-        return float(jnp.sum(self.model.volumes(jnp.asarray(quat), jnp.asarray(r), prm))
-                     / self.nodes)
+        return float(np.sum(jitted(self.model, "volumes")(quat, r, prm)) / self.nodes)
 
     def model_params(self):
         # the circulation enters through the label rates, not a prescribed inflow (u = 0)

@@ -54,7 +54,9 @@ class DiffraxScheme(AbstractScheme):
             power = jnp.zeros_like(w) if model.closed else model.power(q, v, prm)
             return model.q_rate(q, v), model.acceleration(q, v, prm), power
 
-        term = diffrax.ODETerm(field)
+        # jitted: each stage, and each Jacobian an implicit solver takes, reuses one trace
+        # of the model's equations instead of tracing them again
+        term = diffrax.ODETerm(jax.jit(field))
         cap = MAX_STEPS if max_steps is None or not adaptive else int(max_steps)
 
         def run(prm, q0, v0, dt, steps, tols):

@@ -109,10 +109,6 @@ def prony_rates(t: np.ndarray, y: np.ndarray, order: int = 2, floor: float = 1e-
     return np.log(roots[keep]) / step[0]
 
 
-def max_norm_error(q: np.ndarray, q_ref: np.ndarray) -> float:
-    return float(np.max(np.abs(np.asarray(q) - np.asarray(q_ref))))
-
-
 def configuration_errors(q: np.ndarray, q_ref: np.ndarray, rotations: np.ndarray) -> dict:
     """Max-norm errors of a final configuration: all of it (``error_vs_reference``), its
     positions and fluid labels (``position_error``) and its rotations (``rotation_error``;

@@ -186,6 +186,14 @@ class PlanarTube(AbstractModel):
         return flow_coefficients(prm)
 
     def lagrangian(self, q, v, prm):
+        """The Lagrangian, traced once per model shape in a process (``jitted``), as the
+        spatial tube's: every derivative a scheme or the linear theory takes starts from
+        the same trace."""
+        from vibench._compiled import jitted
+
+        return jitted(self, "_lagrangian")(q, v, prm)
+
+    def _lagrangian(self, q, v, prm):
         g, gdot = self.rod(q), self.rod_rate(v)
         h, w = self.h, jnp.ones(self.nodes).at[0].set(0.5).at[-1].set(0.5)
         rho, rho_u, rho_u2 = self._coefficients(prm)

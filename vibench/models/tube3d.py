@@ -379,14 +379,16 @@ class SpatialTube(AbstractModel):
         quat, r, omega, rdot = (np.asarray(a, np.float64) for a in (quat, r, omega, rdot))
         rod = np.concatenate([quat, r], axis=1)[self.first:].reshape(-1)
         q = np.concatenate([rod, np.zeros(self.n_labels)])
-        v = np.array(self.rates_to_tangent(jnp.asarray(omega), jnp.asarray(rdot)))
+        rates = np.concatenate([omega, rdot], axis=1)[self.first:].reshape(-1)
+        v = np.concatenate([rates, np.zeros(self.n_labels)])  # rates_to_tangent, in numpy
         if not self.labels:
             return q, v
+        from vibench._compiled import jitted
+
         prm = {k: jnp.asarray(x, jnp.float64) for k, x in prm.items()}
         h = float(self.h(prm))
-        f, fdot = self.q_jvp(lambda qq: self.volumes(*self.nodes_of(qq), prm), jnp.asarray(q),
-                             jnp.asarray(v))
-        f, fdot = np.asarray(f), np.asarray(fdot)
+        # compiled once per model shape: run op by op, each primitive compiles on its own
+        f, fdot = (np.asarray(a) for a in jitted(self, "_volume_rates")(q, v, prm))
         if self.ends == "ring":  # psi_0 = 0, psi_k = h sum_{i<k} F_i
             lab = h * np.concatenate([[0.0], np.cumsum(f)[:-1]])
             lab_rate = label_rate + h * np.concatenate([[0.0], np.cumsum(fdot)[:-1]])
@@ -395,6 +397,10 @@ class SpatialTube(AbstractModel):
         q[7 * self.moving:] = lab
         v[6 * self.moving:] = lab_rate
         return q, v
+
+    def _volume_rates(self, q, v, prm):
+        """Each segment's volume per length ``F_i`` and its rate along ``v``."""
+        return self.q_jvp(lambda qq: self.volumes(*self.nodes_of(qq), prm), q, v)
 
     def straight(self):
         """The straight, unstretched cantilever along E1 at rest: (quat, r)."""
