@@ -379,15 +379,14 @@ class SpatialTube(AbstractModel):
         quat, r, omega, rdot = (np.asarray(a, np.float64) for a in (quat, r, omega, rdot))
         rod = np.concatenate([quat, r], axis=1)[self.first:].reshape(-1)
         q = np.concatenate([rod, np.zeros(self.n_labels)])
-        rates = np.concatenate([omega, rdot], axis=1)[self.first:].reshape(-1)
-        v = np.concatenate([rates, np.zeros(self.n_labels)])  # rates_to_tangent, in numpy
-        if not self.labels:
-            return q, v
+        # compiled once per model shape: run op by op, each primitive compiles on its own
         from vibench._compiled import jitted
 
+        v = np.array(jitted(self, "rates_to_tangent")(omega, rdot))
+        if not self.labels:
+            return q, v
         prm = {k: jnp.asarray(x, jnp.float64) for k, x in prm.items()}
         h = float(self.h(prm))
-        # compiled once per model shape: run op by op, each primitive compiles on its own
         f, fdot = (np.asarray(a) for a in jitted(self, "_volume_rates")(q, v, prm))
         if self.ends == "ring":  # psi_0 = 0, psi_k = h sum_{i<k} F_i
             lab = h * np.concatenate([[0.0], np.cumsum(f)[:-1]])
