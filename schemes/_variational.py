@@ -147,9 +147,14 @@ class VariationalScheme(AbstractScheme):
                    jnp.asarray(True), theta)
             return new, jnp.stack([its, refreshed]), ok
 
-        def start(q0, p0):
-            """Initial guess (the free motion's step, zero multipliers) and empty factors."""
-            guess = jnp.concatenate([dt * model.velocity(q0, p0, prm), jnp.zeros(m)])
+        def start(q0, p0, v0=None):
+            """Initial guess (the free motion's step, zero multipliers) and empty factors.
+
+            ``v0``: the velocity ``p0`` was made from, when known (the guess then takes no
+            inverse Legendre transform, whose mass matrix is a second derivative to compile).
+            """
+            v = model.velocity(q0, p0, prm) if v0 is None else v0
+            guess = jnp.concatenate([dt * v, jnp.zeros(m)])
             fac = empty_factors(pattern) if pattern is not None else jnp.zeros(())
             return (q0, p0, jnp.zeros(()), (guess, guess), fac, jnp.asarray(False),
                     jnp.asarray(1.0))
@@ -164,7 +169,7 @@ class VariationalScheme(AbstractScheme):
 
         def run(prm, q0, v0, dt, steps):
             step, start = self._step(model, prm, dt)
-            state0 = start(q0, model.momentum(q0, v0, prm))
+            state0 = start(q0, model.momentum(q0, v0, prm), v0)
             saved, ks, its, bad, code = frame_loop(step, state0, steps, frames,
                                                    save=lambda s: s[:3])
             return saved, ks, its, bad, code
