@@ -101,3 +101,36 @@ def test_rotation_coordinates_are_the_angles_and_quaternions(name, nodes, params
         assert 0 < mask.sum() < (~mask).sum()
     else:
         assert not mask.any()
+
+
+@pytest.mark.parametrize(("name", "open_"), [("free-rod-2d", False), ("cantilever-flutter", True)])
+def test_an_exploded_energy_or_energy_balance_is_an_unstable_run(name, open_):
+    """Positions within bounds, energy (closed) or energy balance (open) past ENERGY_BLOWUP
+    times the energy scale: unstable from that frame; the same change matched by the work of
+    the forces (open) is an ok run."""
+    from vibench._interfaces import Trajectory
+    from vibench._runner import ENERGY_BLOWUP, diagnostics, make_case
+
+    case = make_case(name, 5, {})
+    q0, v0 = case.initial_state()
+    p0 = np.asarray(case.model.momentum(q0, v0, {k: np.float64(v) for k, v in
+                                                 case.model_params().items()}))
+    scale = case.energy_scale() or 1.0
+    e0 = 1.0 if case.energy_scale() is None else 0.3
+    rise = np.array([0.0, 0.5, 2.0, 3.0]) * ENERGY_BLOWUP * scale
+    # frames every 10 steps of dt = 0.01
+    t, q, p = np.arange(4) * 0.1, np.tile(q0, (4, 1)), np.tile(p0, (4, 1))
+    zeros = np.zeros((4, 2))
+    inv = {"energy": e0 + rise, "maps": {"linear": zeros, "angular": zeros[:, 0]},
+           "scale": {"linear": np.ones(4), "angular": np.ones(4)}}
+
+    def run(work):
+        traj = Trajectory(t=t, q=q, p=p, work=work, invariants=inv)
+        return traj, diagnostics(case, traj, dt=0.01)[0]
+
+    traj, row = run(np.zeros(4) if open_ else None)
+    assert traj.status == "unstable" and traj.failed_step == 20, traj.reason
+    assert ("energy balance" if open_ else "energy changed") in traj.reason and not row
+    if open_:  # the forces did that work: a balanced run, however much its energy grew
+        traj, row = run(rise)
+        assert traj.status == "ok" and row["energy_balance_error"] <= 1e-9

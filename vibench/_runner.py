@@ -25,13 +25,17 @@ FRAME_BUDGET = 4_000_000
 MAX_HISTORY = 400
 #: states larger than this (relative to the initial scale) count as diverged
 BLOWUP = 1e6
-#: a closed system whose energy changed by this many times its scale has diverged
+#: a run has diverged when a closed system's energy changed, or an open system's energy
+#: balance (its energy change less the work of its forces) is off, by this many times its
+#: energy scale: positions can stay within BLOWUP while the energy explodes
 ENERGY_BLOWUP = 1e3
 
 
-#: what a cell does: integrate in time, linearize the case (its linear theory), or
-#: solve the reference that runs of the case to ``dt`` (the horizon) are checked against
-TASKS = ("run", "stability", "reference")
+#: what a cell does: integrate in time, linearize the case (its linear theory), solve
+#: the reference that runs of the case to ``dt`` (the horizon) are checked against, or
+#: warm: a run whose row is dropped, made to compile its executables ahead of a timed run
+#: (into the persistent cache) while other cells run beside it
+TASKS = ("run", "stability", "reference", "warm")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -202,6 +206,11 @@ def diagnostics(case: AbstractCase, traj: Trajectory,
                    energy_oscillation=mt.oscillation(traj.t, err))
     if "energy_balance" in case.diagnostics and traj.work is not None:
         res = (energy - energy[0] - traj.work) / scale
+        off = np.nonzero(~(np.abs(res) <= ENERGY_BLOWUP))[0]
+        if len(off):  # the energy changed by far more than the forces' work: diverged
+            _mark_unstable(traj, off[0], f"energy balance off by more than {ENERGY_BLOWUP:g}"
+                           " x its scale", dt)
+            return {}, pd.DataFrame(hist).iloc[_decimate(len(traj.t))]
         hist["energy_balance_error"] = res
         row["energy_balance_error"] = mt.max_abs(res)
     if "volume" in case.diagnostics and "volume" in inv:

@@ -24,9 +24,10 @@ COLUMNS: dict[str, str] = {
     "rtol": "relative tolerance of an adaptive run (None: fixed step)",
     "atol": "absolute tolerance of an adaptive run (None: fixed step)",
     "params": "case parameters as a JSON object (defaults merged with --set)",
-    "status": "ok | unstable | failed",
+    "status": "ok | unstable (the state not finite or past 1e6 x its initial size, or the "
+              "energy change, or an open system's energy balance, past 1e3 x E_s) | failed",
     "reason": "why a run is not ok (None when ok)",
-    "failed_step": "first step at which the state was not finite (None when ok)",
+    "failed_step": "step by which the run was unstable or failed (None when ok)",
     "wall_time_s": "run time without compilation (minimum over repeats)",
     "compile_time_s": "tracing + compilation time of the first call",
     "repeats": "number of timed runs behind wall_time_s",
