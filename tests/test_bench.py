@@ -148,6 +148,34 @@ def test_batches_group_cells_that_share_an_executable():
 
 
 @pytest.mark.xdist_group("stretch3")
+def test_a_warm_run_compiles_the_timed_runs_executable_and_stores_no_row(tmp_path,
+                                                                         monkeypatch):
+    from vibench import _bench
+    from vibench._runner import run_cell
+
+    plan = make_plan(False)
+    # 37 steps: frames (38) no other test uses, so nothing has compiled this executable
+    timed = [Cell("stretch3", "spacetime-vi", steps=37, dt=d, study="t") for d in (1e-4, 2e-4)]
+    adaptive = Cell("stretch3", "diffrax-tsit5", steps=37, rtol=1e-6, atol=1e-6, study="t")
+    warm_cells = _bench._warm_cells(timed + [adaptive], plan)
+    # one per executable (the dt is traced), one step each, marked so no row is stored
+    assert [(c.scheme, c.steps, c.frames, c.task) for c in warm_cells] == [
+        ("spacetime-vi", 1, 38, "warm"), ("diffrax-tsit5", 1, 38, "warm")]
+    warm, _ = run_cell(warm_cells[0])
+    assert warm["status"] == "ok" and warm["compile_time_s"] > 0.0
+    row, _ = run_cell(timed[0])
+    assert row["compile_time_s"] == 0.0  # the warm run's executable
+    store = ResultStore(tmp_path / "store")
+    engine = _Engine(store, SerialExecutor(), set(), code_version, 1, log=lambda _: None)
+    engine.run(warm_cells[:1], [], 1)
+    assert len(store.table()) == 0 and engine.tally.ran == 0
+    # no persistent cache to carry the executables to the timed run: no warm runs
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+    monkeypatch.setenv("VIBENCH_JAX_CACHE", "off")
+    assert _bench._warm_cells(timed, plan) == []
+
+
+@pytest.mark.xdist_group("stretch3")
 def test_a_task_run_twice_stores_its_cells_once(tmp_path):
     store = ResultStore(tmp_path)
     cell = Cell("stretch3", "spacetime-vi", steps=20, study="long")

@@ -7,7 +7,10 @@ task, case, scheme and nodes: a dt ladder is one batch, compiled once), and
 runs them on an executor (``vibench._executors``), searches first and the
 costliest batches next.  Studies marked ``timing`` run after all others, one
 batch at a time, with the machine to themselves (on the quick grid, a smoke test
-whose timings mean nothing, beside the others).  Rows are appended to the
+whose timings mean nothing, beside the others); their references are solved,
+and their executables compiled into the persistent cache (one-step ``warm``
+runs whose rows are dropped), beside the other cells, so that a timed batch
+loads its executables instead of compiling them.  Rows are appended to the
 store as they arrive; a row for a cell already stored by the same code in this
 run (a task run twice) is skipped.  At the end the store is compacted, its
 views are written and the report is rebuilt.
@@ -81,6 +84,8 @@ class Tally:
     failed: int = 0
     compile_s: float = 0.0
     run_s: float = 0.0
+    #: compile time of the warm runs (their rows are dropped)
+    warm_s: float = 0.0
 
 
 class _Engine:
@@ -184,6 +189,9 @@ class _Engine:
         if cell.task == "reference":  # solved ahead for a timing study: kept on disk only
             self.log(f"[ref] {cell.study:14s} {cell.case:18s} reference to t = {cell.dt:g} "
                      f"{row.get('status')} ({row.get('wall_time_s') or 0:.1f} s)")
+            return
+        if cell.task == "warm":  # compiled ahead for a timing study: the row is dropped
+            self.tally.warm_s += row.get("compile_time_s") or 0.0
             return
         if cid in self.done_here and self.store.has(cid, row.get("code_version")):
             self.tally.skipped_duplicates += 1
@@ -292,6 +300,7 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
         if row is not None:
             stale[c.scheme or f"{c.case} (linear theory)"] += 1
         todo.append(c)
+    warm = _warm_cells([c for c in todo if c.study in timing], plan)
     n_search = len(searches[False]) + len(searches[True])
     log(f"vibench bench: {len(chosen)} studies, {len(static)} cells and {n_search} searches "
         f"({'quick' if quick else 'default'} grid); {len(static) - len(todo)} stored, "
@@ -308,8 +317,8 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
         with _interruptible() as flag, executor:
             engine.interrupted = flag
             t = time.perf_counter()
-            engine.run([c for c in todo if c.study not in timing] + list(refs.values()),
-                       searches[False], executor.width)
+            engine.run([c for c in todo if c.study not in timing] + list(refs.values())
+                       + warm, searches[False], executor.width)
             phases["parallel_s"] = time.perf_counter() - t
             t = time.perf_counter()
             engine.run([c for c in todo if c.study in timing], searches[True], 1)
@@ -325,9 +334,12 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
     tally = engine.tally
     log(f"vibench bench: {tally.ran} cells run ({tally.failed} not ok, "
         f"{tally.skipped_duplicates} duplicates skipped) in {time.perf_counter() - t_start:.0f} s"
-        f": compile {tally.compile_s:.0f} s, run {tally.run_s:.0f} s")
+        f": compile {tally.compile_s:.0f} s, run {tally.run_s:.0f} s"
+        + (f" (and {tally.warm_s:.0f} s compiling the timing studies' executables ahead)"
+           if tally.warm_s else ""))
     extra = {"grid": "quick" if quick else "default",
              "bench": {"executor": executor.name, "workers": executor.width,
+                       "warm_compile_s": round(tally.warm_s, 1),
                        **{k: round(v, 1) for k, v in phases.items()}}}
     store.write_views(extra)
     if report:
@@ -336,6 +348,33 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
         for path in write_report(out).values():
             print(path)
     return 0
+
+
+def _warm_cells(timed: list[Cell], plan: Plan) -> list[Cell]:
+    """One-step runs that compile the executables of ``timed`` (one per executable).
+
+    An executable is fixed by the case's shape and parameters, the scheme, the saved
+    frames and whether the run is adaptive; dt and the step count are traced.  None
+    without a persistent cache (nothing would carry them to the timed run's process), and
+    none for a peer code (nothing compiled).
+    """
+    from vibench._jax import cache_dir
+    from vibench._runner import choose_frames
+
+    if cache_dir() is None:
+        return []
+    out: dict[tuple, Cell] = {}
+    for c in timed:
+        if c.task != "run" or c.scheme is None or _registry.scheme(c.scheme).peer:
+            continue
+        case = plan.case(c.case, c.nodes, c.params)
+        steps = case.default_steps if c.steps is None else c.steps
+        frames = choose_frames(steps, case.model.n_dof) if c.frames is None else c.frames
+        key = (c.case, c.scheme, c.nodes, c.params, frames, c.rtol is not None,
+               c.atol is not None, c.max_steps)
+        out.setdefault(key, dataclasses.replace(c, steps=1, frames=frames, reference=False,
+                                                repeats=1, task="warm"))
+    return list(out.values())
 
 
 def _planned_ids(static: dict, engine: _Engine) -> set[str]:

@@ -196,8 +196,11 @@ TIMING_NOTE = (
     "Wall time (`wall_time_s`): the run without compilation, the minimum over `repeats` "
     "runs; compile time (`compile_time_s`: tracing and XLA compilation of the first call, "
     "or its load from the persistent cache) is kept apart. Studies marked *timing* ran with "
-    "the machine to themselves, one cell at a time; the others may have run beside one "
-    "another on the bench's workers, so compare their times within a study only.")
+    "the machine to themselves, one cell at a time, their executables compiled ahead into "
+    "the persistent cache beside the other cells (so their compile time is mostly a cache "
+    "load; the compiling ahead is the provenance's `warm_compile_s`); the others may have "
+    "run beside one another on the bench's workers, so compare their times within a study "
+    "only.")
 
 
 def provenance_blocks(prov: dict) -> list:
