@@ -42,6 +42,17 @@ def tests(session):
     session.run("vibench", "compare", BASELINE, fresh, env=ENV)
 
 
+@nox.session
+def peer(session):
+    """The optional peer code (pyelastica): its own tests and its conformance checks.
+
+    Apart from ``tests`` so that the test session needs no peer install; CI runs both."""
+    session.install("-e", ".[test,peer]")
+    session.run("python", "-c", "import elastica")  # a missing peer fails here, not as skips
+    session.run("pytest", *WORKERS, "tests/test_peer.py", "tests/test_conformance.py",
+                "-k", "test_peer or pyelastica", *session.posargs, env=ENV | ONE_THREAD)
+
+
 #: ``nox -s bench -- --compare`` fails when a benchmark's best time (the least
 #: noisy statistic on a shared machine) is this much slower than the stored run
 COMPARE_FAIL = "min:25%"

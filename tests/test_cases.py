@@ -27,6 +27,33 @@ def test_stretch3_stays_at_equilibrium_for_1e4_steps(scheme, branch):
 
 
 @STRETCH3
+def test_the_equilibrium_check_fails_for_forces_weighted_wrongly():
+    """The outlet force is not zero at the equilibrium (it balances the Lagrangian's force),
+    so a scheme whose discrete forces do not sum to ``dt f`` moves off it: the check above
+    is not one that only round-off can fail."""
+    from vibench.schemes._variational import VariationalScheme
+    from vibench.schemes.spacetime_vi import SpacetimeVI
+
+    class Overweighted(VariationalScheme):  # the trapezoid, forces weighted 0.6 + 0.6
+        name = "overweighted"
+        temporal_order = 2
+
+        def discrete_lagrangian(self, model, q0, q1, v, dt, prm):
+            return SpacetimeVI.discrete_lagrangian(self, model, q0, q1, v, dt, prm)
+
+        def discrete_forces(self, model, q0, q1, v, dt, prm):
+            return 0.6 * dt * model.force(q0, v, prm), 0.6 * dt * model.force(q1, v, prm)
+
+    case = make_case("stretch3", None, {})
+    right = case.evaluate(SpacetimeVI().solve(case, case.default_dt, 10_000, frames=CHECK_FRAMES))
+    wrong = case.evaluate(Overweighted().solve(case, case.default_dt, 10_000,
+                                               frames=CHECK_FRAMES))
+    assert right["case_equilibrium_deviation"] <= 1e-10
+    assert wrong["case_equilibrium_deviation"] > 1e3 * right["case_equilibrium_deviation"]
+    assert wrong["case_equilibrium_deviation"] > 1e-6
+
+
+@STRETCH3
 @pytest.mark.parametrize("scheme", SCHEMES)
 @pytest.mark.parametrize("branch, u0", [(0, 0.05), (0, 0.2), (1, 0.1)])
 def test_stretch3_growth_rate_matches_the_linearization(scheme, branch, u0):

@@ -134,4 +134,7 @@ def test_variational_steps_keep_the_harmonic_oscillator_modified_energy(name):
 
 
 def test_planar_rod_requires_two_nodes():
-    assert PlanarRod(2).n_dof == 6
+    assert PlanarRod(2).n_dof == 6  # one segment: two nodes of (theta, x, y)
+    for bad in (1, 0, 2.5):
+        with pytest.raises(ValueError, match=">= 2"):
+            PlanarRod(bad)

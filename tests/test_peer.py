@@ -1,9 +1,10 @@
 """The optional peer code (PyElastica's position Verlet) on the free rod.
 
-Skipped unless ``pyelastica`` is installed.  What is asserted is what the
-scheme's module docstring states from measurement: how its energy of the same
-initial state differs from the model's, which invariants it keeps, its
-temporal order, and that a diverging run is a row.
+Skipped unless ``pyelastica`` is installed (``nox -s peer`` installs it and runs
+these, and CI runs that session).  What is asserted follows from the two
+discretizations, not from a run: how its energy of the same initial state
+differs from the model's, which invariants it keeps, its declared temporal
+order, and that a diverging run is a row.
 """
 
 import jax.numpy as jnp
@@ -65,8 +66,10 @@ def test_same_initial_state_energy_differs_by_the_end_half_elements_and_the_dila
         # rotary inertia J / e of a stretched element, then the lumping, O(h^2)
         residuals.append(ours["rotational"] - peer["rotational"]
                          - (1.0 - 1.0 / e) * ours["rotational"])
-    assert 0 < residuals[1] < 5e-5
-    assert 3.5 < residuals[0] / residuals[1] < 4.8
+    # what is left is the lumping's: second order in h, of one sign
+    assert 0 < residuals[1] < residuals[0]
+    order = np.log(residuals[0] / residuals[1]) / np.log(31 / 15)  # h = L / (nodes - 1)
+    assert abs(order - 2.0) <= 0.3, order
 
 
 def test_mapped_state_starts_at_the_case_initial_state():
@@ -94,14 +97,19 @@ def test_linear_momentum_exact_energy_error_the_models_angular_momentum_first_or
     for r in (row, half):
         assert r["status"] == "ok", r["reason"]
         assert r["wall_time_s"] > 0 and r["compile_time_s"] >= 0
+    # a linear invariant of the update: round-off per step
     assert row["momentum_error"] <= 10 * EPS * steps
     assert half["momentum_error"] <= 10 * EPS * 2 * steps
-    # bounded on this short run, and not the stepper's: halving dt barely changes it
-    assert 0.02 < row["energy_error"] < 0.05
-    assert abs(half["energy_error"] / row["energy_error"] - 1.0) < 0.1
-    # the dilatation terms: angular momentum is kept to first order in dt only
-    assert 1e-4 < row["angular_momentum_error"] < 1e-3
-    assert 1.8 < row["angular_momentum_error"] / half["angular_momentum_error"] < 2.2
+    # the energy error is the semi-discrete model's (a stretching rod of PyElastica is not
+    # Hamiltonian), not the stepper's: a first-order stepper's error would halve with dt,
+    # this one changes by less than the stepper's own share of it
+    assert row["energy_error"] > 1e3 * EPS * steps
+    assert abs(half["energy_error"] / row["energy_error"] - 1.0) < 0.25
+    # the model's angular momentum, not an invariant of the peer's dilatation terms: far
+    # above round-off, and kept to first order in dt (the declared temporal order)
+    assert row["angular_momentum_error"] > 1e3 * EPS * steps
+    ratio = row["angular_momentum_error"] / half["angular_momentum_error"]
+    assert abs(np.log2(ratio) - pv.PyElasticaVerlet.temporal_order) <= 0.3, ratio
 
 
 def test_observed_temporal_order_is_the_declared_first_order():
@@ -116,9 +124,8 @@ def test_observed_temporal_order_is_the_declared_first_order():
     # successive differences: no reference solution whose own error would bias the ratio
     finals = [final(dt) for dt in (2e-4, 1e-4, 5e-5, 2.5e-5)]
     diffs = np.array([np.abs(a - b).max() for a, b in zip(finals[:-1], finals[1:], strict=True)])
-    ratios = diffs[:-1] / diffs[1:]
-    assert pv.PyElasticaVerlet.temporal_order == 1
-    assert np.all((1.7 < ratios) & (ratios < 2.5)), ratios
+    orders = np.log2(diffs[:-1] / diffs[1:])
+    assert np.all(np.abs(orders - pv.PyElasticaVerlet.temporal_order) <= 0.3), orders
 
 
 def test_a_diverging_run_is_an_unstable_row_and_a_second_call_does_not_recompile():

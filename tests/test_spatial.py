@@ -45,13 +45,16 @@ def test_free_rod_3d_momentum_vectors_are_exact_over_ten_thousand_steps(scheme):
 
 
 @ROD
-def test_free_rod_3d_runge_kutta_drift_is_measured():
-    row, _ = run_cell(Cell("free-rod-3d", "diffrax-tsit5", steps=10_000, **ROD_RUN))
-    assert row["status"] == "ok", row["reason"]
-    assert row["momentum_error"] <= 1e-12  # linear in (q, v): a linear invariant of RK
-    # a quadratic invariant and the quaternions' norm: not conserved, and in the row
-    assert row["angular_momentum_error"] > 1e-12
-    assert row["rotation_drift"] > 1e-13
+def test_free_rod_3d_runge_kutta_drift_is_its_truncation_error(drift_converges):
+    # a quadratic invariant and the quaternions' norm are not conserved: their drifts are
+    # the truncation error, converging at the method's order (at twice the case's step,
+    # so that the finer run's drift stays well above round-off)
+    dt = 2 * make_case("free-rod-3d", None, {}).default_dt
+    rows = drift_converges("free-rod-3d", "diffrax-tsit5",
+                           ("angular_momentum_error", "rotation_drift"), dt=dt, steps=5_000,
+                           **ROD_RUN)
+    # linear in (q, v): a linear invariant of RK, to round-off per step
+    assert all(r["momentum_error"] <= 10 * EPS * r["steps"] for r in rows)
 
 
 def test_the_spatial_rod_restricted_to_a_plane_is_the_planar_rod():
@@ -130,14 +133,14 @@ SECTION = (("nu", 0.3), ("chi", 0.5), ("EA", 1e3), ("GA", 1e3), ("rhoI", 1e-3),
 
 
 @HOSE
-def test_collapsible_3d_volume_constraint_is_held_by_the_variational_scheme():
+def test_collapsible_3d_volume_constraint_is_held_by_the_variational_scheme(drift_converges):
     row, _ = run_cell(Cell("garden-hose-3d", "spacetime-vi", dt=1e-4, steps=1000, **SMOKE,
                            params=SECTION))
     assert row["status"] == "ok", row["reason"]
     assert row["volume_error"] <= 1e-10
-    base, _ = run_cell(Cell("garden-hose-3d", "diffrax-tsit5", dt=1e-4, steps=1000, **SMOKE,
-                            params=SECTION))
-    assert base["status"] == "ok" and base["volume_error"] > row["volume_error"]
+    # the baseline's drift is its truncation error: it converges at the method's order
+    drift_converges("garden-hose-3d", "diffrax-tsit5", "volume_error", dt=2e-4,
+                           steps=500, params=SECTION, **SMOKE)
 
 
 @ROD

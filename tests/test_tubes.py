@@ -101,12 +101,14 @@ def test_labelled_and_reduced_models_agree():
     assert np.allclose(a_full, a_red, rtol=1e-8, atol=1e-8 * np.max(np.abs(a_red)))
 
 
-def test_collapsible_tube_volume_constraint_held_by_spacetime_vi():
+def test_collapsible_tube_volume_constraint_held_by_spacetime_vi(drift_converges):
     row, _ = run_cell(Cell("collapsible-tube", "spacetime-vi", steps=10_000))
     assert row["status"] == "ok"
     assert row["volume_error"] <= 1e-10
-    base, _ = run_cell(Cell("collapsible-tube", "diffrax-tsit5", steps=2_000))
-    assert base["volume_error"] is not None  # measured, not hidden
+    # the baseline keeps the constraint only through its index-1 form: the drift is its
+    # truncation error, converging at the method's order as dt halves (a constraint
+    # eliminated wrongly would leave an O(1) drift that does not shrink with dt)
+    drift_converges("collapsible-tube", "diffrax-tsit5", "volume_error", dt=5e-4, steps=200)
 
 
 @pytest.mark.parametrize("scheme", ["spacetime-vi", "symplectic-euler"])

@@ -37,6 +37,9 @@ class PlanarRod(AbstractModel):
     free: ClassVar[bool] = True
 
     def __init__(self, nodes: int):
+        if int(nodes) != nodes or nodes < 2:
+            raise ValueError(f"a rod needs an integer number of nodes >= 2 (one segment); "
+                             f"got {nodes!r}")
         self.nodes = int(nodes)
 
     @property
