@@ -153,6 +153,7 @@ def test_a_warm_run_compiles_the_timed_runs_executable_and_stores_no_row(tmp_pat
     from vibench import _bench
     from vibench._runner import run_cell
 
+    monkeypatch.setenv("VIBENCH_JAX_CACHE", str(tmp_path))  # a cache (unless JAX's is set)
     plan = make_plan(False)
     # 37 steps: frames (38) no other test uses, so nothing has compiled this executable
     timed = [Cell("stretch3", "spacetime-vi", steps=37, dt=d, study="t") for d in (1e-4, 2e-4)]
@@ -173,6 +174,34 @@ def test_a_warm_run_compiles_the_timed_runs_executable_and_stores_no_row(tmp_pat
     monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
     monkeypatch.setenv("VIBENCH_JAX_CACHE", "off")
     assert _bench._warm_cells(timed, plan) == []
+
+
+def test_a_timing_search_warms_the_executables_of_its_first_round(tmp_path, monkeypatch):
+    from vibench import _bench
+
+    monkeypatch.setenv("VIBENCH_JAX_CACHE", str(tmp_path))  # a cache (unless JAX's is set)
+
+    asked, closed = Cell("stretch3", "diffrax-tsit5", steps=37, rtol=1e-3, atol=1e-3), []
+
+    class Searching:
+        def searches(self, plan):
+            def search():
+                try:
+                    rows = yield [asked]
+                    raise AssertionError(f"a second round was asked for: {rows}")
+                finally:
+                    closed.append(True)
+
+            def empty():
+                return
+                yield
+
+            return [search(), empty()]
+
+    plan = make_plan(False)
+    assert _bench._first_rounds([Searching()], plan) == [asked] and closed == [True]
+    (warm,) = _bench._warm_cells(_bench._first_rounds([Searching()], plan), plan)
+    assert (warm.scheme, warm.task, warm.steps, warm.rtol) == ("diffrax-tsit5", "warm", 1, 1e-3)
 
 
 @pytest.mark.xdist_group("stretch3")

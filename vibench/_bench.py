@@ -8,9 +8,10 @@ runs them on an executor (``vibench._executors``), searches first and the
 costliest batches next.  Studies marked ``timing`` run after all others, one
 batch at a time, with the machine to themselves (on the quick grid, a smoke test
 whose timings mean nothing, beside the others); their references are solved,
-and their executables compiled into the persistent cache (one-step ``warm``
-runs whose rows are dropped), beside the other cells, so that a timed batch
-loads its executables instead of compiling them.  Rows are appended to the
+and their executables (those of their cells and of their searches' first
+rounds) compiled into the persistent cache by one-step ``warm`` runs whose rows
+are dropped, beside the other cells, so that a timed batch loads its
+executables instead of compiling them.  Rows are appended to the
 store as they arrive; a row for a cell already stored by the same code in this
 run (a task run twice) is skipped.  At the end the store is compacted, its
 views are written and the report is rebuilt.
@@ -300,7 +301,10 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
         if row is not None:
             stale[c.scheme or f"{c.case} (linear theory)"] += 1
         todo.append(c)
-    warm = _warm_cells([c for c in todo if c.study in timing], plan)
+    # and their searches' first rounds (a later round changes dt or the tolerance only)
+    first = [c for c in _first_rounds([s for s in chosen if s.name in timing], plan)
+             if not store.has(c.id, version(c))]
+    warm = _warm_cells([c for c in todo if c.study in timing] + first, plan)
     n_search = len(searches[False]) + len(searches[True])
     log(f"vibench bench: {len(chosen)} studies, {len(static)} cells and {n_search} searches "
         f"({'quick' if quick else 'default'} grid); {len(static) - len(todo)} stored, "
@@ -375,6 +379,20 @@ def _warm_cells(timed: list[Cell], plan: Plan) -> list[Cell]:
         out.setdefault(key, dataclasses.replace(c, steps=1, frames=frames, reference=False,
                                                 repeats=1, task="warm"))
     return list(out.values())
+
+
+def _first_rounds(chosen: list[AbstractStudy], plan: Plan) -> list[Cell]:
+    """The cells each search of the studies asks for first (fresh generators, closed after)."""
+    out: list[Cell] = []
+    for study in chosen:
+        for gen in study.searches(plan):
+            try:
+                out += list(next(gen))
+            except StopIteration:
+                pass
+            finally:
+                gen.close()
+    return out
 
 
 def _planned_ids(static: dict, engine: _Engine) -> set[str]:
