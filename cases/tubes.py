@@ -126,6 +126,8 @@ class _TubeCase(AbstractCase):
         import jax.numpy as jnp
         import scipy.linalg
 
+        from vibench._jax import jit
+
         fs, u = self.spectrum, self.params["u"]
         ev, left = scipy.linalg.eig(fs.companion(u), left=True, right=False)
         slow = np.argsort(np.abs(ev))[: 2 * 6]
@@ -134,7 +136,7 @@ class _TubeCase(AbstractCase):
         prm = {k: jnp.asarray(x, jnp.float64) for k, x in self.model_params().items()}
         key = model.static_key()
         if key not in _VELOCITIES:
-            _VELOCITIES[key] = jax.jit(jax.vmap(model.velocity, in_axes=(0, 0, None)))
+            _VELOCITIES[key] = jit(jax.vmap(model.velocity, in_axes=(0, 0, None)))
         vel = _VELOCITIES[key](traj.q, traj.p, prm)
         q_eq = model.straight().reshape(-1)[model.free_index]
         x = np.concatenate([traj.q[:, :n] - q_eq, np.asarray(vel)[:, :n]], axis=1)

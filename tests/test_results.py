@@ -227,15 +227,16 @@ def test_provenance_summarizes_the_rows_commits_and_environments(tmp_path):
     store = ResultStore(tmp_path)
     assert store.read_provenance() == {}
     env = {"git": {"commit": "abc", "dirty": False}, "packages": {"jax": "1"},
-           "jax_backend": "cpu", "jax_device": "cpu", "x64": True, "python": "3.11",
+           "jax_backend": "cpu", "jax_device": "cpu", "x64": True,
+           "xla_options": {"xla_cpu_use_fusion_emitters": False}, "python": "3.11",
            "platform": "linux"}
     store.add(_row("c1", provenance=env))
     store.add(_row("c2", provenance=env | {"git": {"commit": "def", "dirty": True}}))
     prov = store.write_provenance({"grid": "quick"})
     assert prov["commits"] == {"abc": 1, "def (dirty)": 1} and prov["rows"] == 2
     assert prov["environments"] == [{k: env[k] for k in ("packages", "jax_backend",
-                                                         "jax_device", "x64", "python",
-                                                         "platform")}]
+                                                         "jax_device", "x64", "xla_options",
+                                                         "python", "platform")}]
     assert prov["grid"] == "quick" and store.read_provenance() == prov
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".tmp")]
 
@@ -246,3 +247,7 @@ def test_environment_names_every_library_and_the_backend():
     env = environment()
     assert set(env["packages"]) == set(PACKAGES) and env["packages"]["numpy"] == np.__version__
     assert env["x64"] is True and env["jax_backend"] and set(env["git"]) == {"commit", "dirty"}
+    # the options every executable was compiled with: vibench's own, where this jaxlib takes them
+    from vibench._jax import CPU_OPTIONS
+
+    assert env["xla_options"] in ({}, CPU_OPTIONS)

@@ -14,7 +14,7 @@ from typing import Any
 
 import jax
 
-import vibench._jax  # noqa: F401  (float64)
+from vibench._jax import compiler_options
 
 #: number of times each cache key was traced (the conformance suite checks it)
 TRACES: Counter = Counter()
@@ -47,7 +47,7 @@ def compiled(key: Hashable, build: Callable[[], Callable], args: tuple) -> tuple
         return fn(*a)
 
     t0 = time.perf_counter()
-    exe = jax.jit(counted).lower(*args).compile()
+    exe = jax.jit(counted).lower(*args).compile(compiler_options=compiler_options() or None)
     _CACHE[full_key] = exe
     while len(_CACHE) > CACHE_SIZE:
         _CACHE.popitem(last=False)

@@ -11,6 +11,14 @@ else ``$VIBENCH_JAX_CACHE``, else ``$XDG_CACHE_HOME/vibench/jax`` (by default
 compile is cached (``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS`` overrides),
 and the cache is bounded to ``CACHE_BYTES`` (least recently used evicted).
 
+Every executable vibench compiles takes ``compiler_options()``: on the CPU
+backend XLA's legacy loop emitter (``xla_cpu_use_fusion_emitters=False``).
+The models' derivative-heavy steps are thousands of small fusions, which the
+MLIR fusion emitters take about 30% longer to compile (a garden-hose
+spacetime-vi-midpoint step 13.0 s -> 9.5 s, a Tsit5 step 7.4 s -> 4.7 s),
+for run times within the machine's noise.  A jaxlib that no longer knows the
+option compiles without it.
+
 Equinox's run-time checks (``EQX_ON_ERROR``, read when equinox is first
 imported) default here to ``nan``: a failed check turns the output into NaN,
 which the baselines report as a failed or unstable run (they run with
@@ -19,6 +27,7 @@ host callback into every diffrax executable, and an executable with a host
 callback is never written to the persistent cache.
 """
 
+import functools
 import os
 from pathlib import Path
 
@@ -52,6 +61,29 @@ def configure() -> None:
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     if jax.config.jax_compilation_cache_max_size == -1:
         jax.config.update("jax_compilation_cache_max_size", CACHE_BYTES)
+
+
+#: XLA options of every compiled executable on the CPU backend (see the module docstring)
+CPU_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+
+
+@functools.cache
+def compiler_options() -> dict:
+    """The XLA options vibench compiles with here: ``CPU_OPTIONS`` on a CPU backend that
+    accepts them (tried once on a trivial function), else none."""
+    if jax.default_backend() != "cpu":
+        return {}
+    try:
+        jax.jit(lambda x: x + 1.0).lower(1.0).compile(compiler_options=CPU_OPTIONS)
+    except Exception:  # an option this jaxlib does not know: its defaults
+        return {}
+    return dict(CPU_OPTIONS)
+
+
+def jit(fn, **kwargs):
+    """``jax.jit`` with vibench's ``compiler_options()``: for a function called at top
+    level only (JAX takes compiler options on no jit nested inside another's trace)."""
+    return jax.jit(fn, compiler_options=compiler_options() or None, **kwargs)
 
 
 configure()

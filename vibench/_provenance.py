@@ -12,7 +12,7 @@ cell's; editing the report, none.
 ``environment()`` is what every row carries besides: the git commit and
 whether the sources (not the result stores) differ from it, the versions of
 vibench and the libraries the numbers depend on, the JAX backend and device,
-and whether float64 is on.
+whether float64 is on, and the XLA options every executable was compiled with.
 """
 
 from __future__ import annotations
@@ -179,7 +179,7 @@ def environment() -> dict[str, Any]:
     """What made a row besides its code (cached per process)."""
     import jax
 
-    import vibench._jax  # noqa: F401  (float64 on, as every compiled path assumes)
+    from vibench._jax import compiler_options  # float64 on, as every compiled path assumes
 
     device = jax.devices()[0]
     return {
@@ -190,4 +190,5 @@ def environment() -> dict[str, Any]:
         "jax_backend": jax.default_backend(),
         "jax_device": getattr(device, "device_kind", str(device)),
         "x64": bool(jax.config.jax_enable_x64),
+        "xla_options": compiler_options(),
     }

@@ -216,7 +216,8 @@ def provenance_blocks(prov: dict) -> list:
         tag = "" if len(envs) == 1 else f" ({k + 1})"
         items += [(f"python{tag}", env.get("python")), (f"platform{tag}", env.get("platform")),
                   (f"JAX backend{tag}", f"{env.get('jax_backend')} ({env.get('jax_device')}), "
-                                        f"x64 {env.get('x64')}")]
+                                        f"x64 {env.get('x64')}"),
+                  (f"XLA options{tag}", json.dumps(env.get("xla_options") or {}))]
         items += [(f"{name}{tag}", ver) for name, ver in (env.get("packages") or {}).items()]
     known = {"rows", "grid", "commits", "environments", "timing"}
     items += [(k, v if isinstance(v, str | Real) else json.dumps(v))

@@ -310,7 +310,7 @@ class ResultStore:
             key = f"{git.get('commit', 'unknown')}{' (dirty)' if git.get('dirty') else ''}"
             commits[key] = commits.get(key, 0) + 1
             env = {k: prov.get(k) for k in ("packages", "jax_backend", "jax_device", "x64",
-                                             "python", "platform")}
+                                             "xla_options", "python", "platform")}
             envs.setdefault(_dumps(env, sort_keys=True), env)
         return {"rows": len(self), "commits": dict(sorted(commits.items())),
                 "environments": list(envs.values())}

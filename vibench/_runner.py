@@ -131,6 +131,8 @@ def _invariants_fn(model):
     import jax
     import jax.numpy as jnp
 
+    from vibench._jax import jit
+
     key = (type(model).__name__, model.static_key())
     if key in _INVARIANTS:
         return _INVARIANTS[key]
@@ -146,7 +148,7 @@ def _invariants_fn(model):
             out["scale"] = model.momentum_scale(q, p, prm)
         return out
 
-    _INVARIANTS[key] = jax.jit(jax.vmap(one, in_axes=(0, 0, None)))
+    _INVARIANTS[key] = jit(jax.vmap(one, in_axes=(0, 0, None)))
     return _INVARIANTS[key]
 
 

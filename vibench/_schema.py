@@ -54,7 +54,8 @@ COLUMNS: dict[str, str] = {
     "temporal_order": "declared temporal order of the scheme",
     "symplectic": "declared: is the scheme symplectic",
     "provenance": "JSON: git commit and dirty flag, versions of vibench and the numerical "
-                  "libraries, JAX backend, device and x64 (results.jsonl only, not results.csv)",
+                  "libraries, JAX backend, device, x64 and the XLA compiler options (results.jsonl "
+                  "only, not results.csv)",
 }
 
 HISTORY_COLUMNS: dict[str, str] = {

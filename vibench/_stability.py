@@ -11,8 +11,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import vibench._jax  # noqa: F401  (float64)
 from vibench._interfaces import AbstractModel
+from vibench._jax import compiler_options, jit
 from vibench._newton import newton_solve
 
 _COMPILED: dict = {}
@@ -22,7 +22,7 @@ def _once(model: AbstractModel, name: str, build):
     """One compiled function per model shape and purpose (parameters are traced)."""
     key = (model.static_key(), name)
     if key not in _COMPILED:
-        _COMPILED[key] = jax.jit(build())
+        _COMPILED[key] = jit(build())
     return _COMPILED[key]
 
 
@@ -163,7 +163,8 @@ def _build_linear_matrices(model: AbstractModel):
         if "exe" not in compiled:
             # a chart of a Lie-group model: compile-bound (see LINEAR_OPTIONS); a planar
             # model compiles in seconds and runs its Jacobian at up to 512 nodes
-            options = LINEAR_OPTIONS if isinstance(model, LocalChart) else None
+            chart = LINEAR_OPTIONS if isinstance(model, LocalChart) else {}
+            options = compiler_options() | chart or None
             compiled["exe"] = jax.jit(matrices).lower(q, prm).compile(compiler_options=options)
         exe = compiled["exe"]
         ok = False
