@@ -3,7 +3,6 @@ discrete invariants of the schemes on a harmonic oscillator (physics.md sec. 8).
 
 from typing import ClassVar
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -11,6 +10,7 @@ from vibench.cases.free_rod_2d import FreeRod2D
 from vibench.cases.stretch3 import Stretch3
 
 from vibench import AbstractModel
+from vibench._jax import jit
 from vibench._stability import equilibrium, linearization
 from vibench.models import PlanarRod
 
@@ -112,7 +112,7 @@ def test_variational_steps_keep_the_harmonic_oscillator_modified_energy(name):
     scheme, model, prm = _registry.scheme(name), Oscillator(), {"w": jnp.asarray(3.0)}
     h = 0.1
     step, start = scheme._step(model, prm, h)
-    step = jax.jit(step)
+    step = jit(step)
     state = start(jnp.array([1.0]), jnp.array([0.5]))
 
     def invariant(state):

@@ -9,12 +9,12 @@ strain-dependent section.
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from vibench import _lie
+from vibench._jax import jit
 from vibench._runner import Cell, make_case, run_cell
 from vibench.conformance import CHECK_FRAMES, smoke_setup
 from vibench.models import PlanarRod, SpatialTube
@@ -77,10 +77,10 @@ def test_the_spatial_rod_restricted_to_a_plane_is_the_planar_rod():
                            np.column_stack([0 * theta, 0 * theta, theta_dot]),
                            np.hstack([r_dot, zero]), prm3)
     q3, v3 = jnp.asarray(q3), jnp.asarray(v3)
-    l2, l3 = jax.jit(planar.lagrangian)(q2, v2, prm2), jax.jit(spatial.lagrangian)(q3, v3, prm3)
+    l2, l3 = jit(planar.lagrangian)(q2, v2, prm2), jit(spatial.lagrangian)(q3, v3, prm3)
     assert abs(float(l3 - l2)) <= 1e-13 * abs(float(l2))
-    a2 = np.asarray(jax.jit(planar.acceleration)(q2, v2, prm2)).reshape(n, 3)
-    a3 = np.asarray(jax.jit(spatial.acceleration)(q3, v3, prm3)).reshape(n, 6)
+    a2 = np.asarray(jit(planar.acceleration)(q2, v2, prm2)).reshape(n, 3)
+    a3 = np.asarray(jit(spatial.acceleration)(q3, v3, prm3)).reshape(n, 6)
     scale = np.abs(a2).max()
     np.testing.assert_allclose(a3[:, 2], a2[:, 0], atol=1e-11 * scale)  # rotation about E3
     np.testing.assert_allclose(a3[:, 3:5], a2[:, 1:], atol=1e-11 * scale)
@@ -153,8 +153,8 @@ def test_local_chart_gives_the_group_model_s_accelerations():
     prm = {k: jnp.asarray(v, jnp.float64) for k, v in case.model_params().items()}
     q, v = (jnp.asarray(a) for a in case.initial_state())
     chart = LocalChart(model, q)
-    a_chart = jax.jit(chart.acceleration)(jnp.zeros(model.n_dof), v, prm)
-    a_model = jax.jit(model.acceleration)(q, v, prm)
+    a_chart = jit(chart.acceleration)(jnp.zeros(model.n_dof), v, prm)
+    a_model = jit(model.acceleration)(q, v, prm)
     # x_ddot = a - (d/dt of the chart's tangent map) v: at x = 0 for Cayley, the
     # rotation part of that correction is (omega x omega)/2 = 0
     np.testing.assert_allclose(np.asarray(a_chart), np.asarray(a_model), rtol=1e-10,

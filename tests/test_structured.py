@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from vibench import _interfaces
+from vibench._jax import jit
 from vibench._newton import newton_solve
 from vibench._runner import make_case
 from vibench._structured import (
@@ -88,7 +89,7 @@ def test_declared_blocks_hold_and_colored_products_recover_the_jacobian(name, no
     # one compiled executable gives both: the Jacobian's products with a batch of 3 b
     # seeds (what ``pattern.jacobian`` takes), fed the colored seeds and then the
     # identity's columns, 3 b at a time (the dense Jacobian, by forward mode)
-    products = jax.jit(lambda y, seeds: jax.vmap(jax.linearize(blocked, y)[1])(seeds))
+    products = jit(lambda y, seeds: jax.vmap(jax.linearize(blocked, y)[1])(seeds))
     eye = np.eye(y.size).reshape(y.size, *y.shape)
     batch = pattern.seeds.shape[0]
     eye = np.concatenate([eye, np.zeros((-y.size % batch, *y.shape))])
@@ -105,7 +106,7 @@ def test_declared_blocks_hold_and_colored_products_recover_the_jacobian(name, no
     recovered = pattern.dense(pattern._split(products(y, jnp.asarray(pattern.seeds))))
     if not model.lie:  # the schemes' own call gives the same blocks (a planar model compiles
         # in about a second; the SE(3) ones run it in every implicit conformance row)
-        own = pattern.dense(jax.jit(lambda y: pattern.jacobian(blocked, y))(y))
+        own = pattern.dense(jit(lambda y: pattern.jacobian(blocked, y))(y))
         np.testing.assert_allclose(own, recovered, rtol=0, atol=1e-14 * scale)
     np.testing.assert_allclose(recovered, dense, rtol=0, atol=1e-12 * scale)
 
@@ -180,10 +181,10 @@ def test_structured_kkt_solve_matches_the_dense_one(name, nodes, params, monkeyp
     q = model.retract(base, x)
     v = jnp.asarray(np.random.default_rng(2).standard_normal(model.n_dof))
     monkeypatch.setattr(_interfaces, "DENSE_KKT", 0)  # the structured path at any size
-    a = jax.jit(model.acceleration)(q, v, prm)
+    a = jit(model.acceleration)(q, v, prm)
     m = model.constraints(q, prm).shape[0]
     model._patterns[model.n_dof + m] = None  # the dense path
-    a_dense = jax.jit(model.acceleration)(q, v, prm)
+    a_dense = jit(model.acceleration)(q, v, prm)
     del model._patterns[model.n_dof + m]
     np.testing.assert_allclose(np.asarray(a), np.asarray(a_dense), rtol=1e-10,
                                atol=1e-10 * float(np.abs(a_dense).max()))

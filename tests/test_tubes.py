@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import json
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from vibench.cases.tubes import CantileverFlutter, CollapsibleTube, SupportedPipe
 
 from vibench import cli
+from vibench._jax import jit
 from vibench._references import cantilever_flutter
 from vibench._runner import Cell, run_cell
 
@@ -92,12 +92,12 @@ def test_labelled_and_reduced_models_agree():
     q, v = case.initial_state()
     v = v + 0.1 * np.sin(np.arange(v.size))  # any velocity; project it onto the constraints
     # compiled, not op by op: each primitive run eagerly is compiled on its own
-    v = np.asarray(jax.jit(m.velocity)(q, jax.jit(m.momentum)(q, v, prm), prm))
+    v = np.asarray(jit(m.velocity)(q, jit(m.momentum)(q, v, prm), prm))
     n = red.n_dof
-    lag, lag_red = jax.jit(m.lagrangian), jax.jit(red.lagrangian)
+    lag, lag_red = jit(m.lagrangian), jit(red.lagrangian)
     assert np.isclose(float(lag(q, v, prm)), float(lag_red(q[:n], v[:n], prm)), rtol=1e-12)
-    a_full = np.asarray(jax.jit(m.acceleration)(q, v, prm))[:n]
-    a_red = np.asarray(jax.jit(red.acceleration)(q[:n], v[:n], prm))
+    a_full = np.asarray(jit(m.acceleration)(q, v, prm))[:n]
+    a_red = np.asarray(jit(red.acceleration)(q[:n], v[:n], prm))
     assert np.allclose(a_full, a_red, rtol=1e-8, atol=1e-8 * np.max(np.abs(a_red)))
 
 
