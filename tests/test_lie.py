@@ -61,19 +61,25 @@ def test_cayley_is_the_cayley_transform_and_its_inverse_inverts_it():
         assert np.abs(d).max() < 0.1 * eps**3
 
 
+def _log_exp(y):
+    return _lie.log(_lie.exp(y))
+
+
+#: compiled once for every angle (op by op, each primitive of each derivative would be)
+_ROUND_TRIPS = jax.jit(lambda y: (_log_exp(y), _lie.log(-_lie.exp(y)), jax.jacfwd(_log_exp)(y),
+                                  jax.jacfwd(jax.jacfwd(_log_exp))(y)))
+
+
 @pytest.mark.parametrize("angle", [0.0, 1e-9, 1e-4, 0.5, 2.0, 3.1])
 def test_log_inverts_exp_with_exact_derivatives_down_to_the_identity(angle):
     axis = np.array([0.2, -0.6, 0.77])
     axis /= np.linalg.norm(axis)
     x = jnp.asarray(angle * axis)
-    np.testing.assert_allclose(np.asarray(_lie.log(_lie.exp(x))), np.asarray(x), atol=1e-15,
-                               rtol=1e-13)
-    np.testing.assert_allclose(np.asarray(_lie.log(-_lie.exp(x))), np.asarray(x), atol=1e-15,
-                               rtol=1e-13)
+    back, back_negated, jac, hess = (np.asarray(a) for a in _ROUND_TRIPS(x))
+    np.testing.assert_allclose(back, np.asarray(x), atol=1e-15, rtol=1e-13)
+    np.testing.assert_allclose(back_negated, np.asarray(x), atol=1e-15, rtol=1e-13)
     # d log(exp(x)) / dx = I, and its second derivative vanishes (also on the series branch)
-    jac = np.asarray(jax.jacfwd(lambda y: _lie.log(_lie.exp(y)))(x))
     np.testing.assert_allclose(jac, np.eye(3), atol=1e-12)
-    hess = np.asarray(jax.jacfwd(jax.jacfwd(lambda y: _lie.log(_lie.exp(y))))(x))
     assert np.abs(hess).max() < 1e-9
 
 

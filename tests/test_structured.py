@@ -78,7 +78,7 @@ def test_declared_blocks_hold_and_colored_products_recover_the_jacobian(name, no
     model = case.model
     prm = {k: jnp.asarray(v, jnp.float64) for k, v in case.model_params().items()}
     base, x = _state(case)
-    g = model.constraints(model.retract(base, x), prm)
+    g = jit(lambda b, x: model.constraints(model.retract(b, x), prm))(base, x)
     m = 0 if g is None else g.shape[0]
     pattern = model.pattern(model.n_dof + m)
     assert pattern is not None
