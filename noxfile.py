@@ -28,11 +28,18 @@ ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THRE
 BASELINE = os.path.join("reports", "baseline")
 
 
+def install(session, *args):
+    """``pip install`` without byte-compiling every installed module: jax, scipy, pandas,
+    matplotlib and dask take about 20 s of a fresh session's 35 s install to compile,
+    and Python compiles the modules a run imports on first import anyway."""
+    session.install("--no-compile", *args)
+
+
 @nox.session
 def tests(session):
     """The test suite (the conformance run over every registered scheme and case included),
     then the regression gate: the quick grid against the committed baseline store."""
-    session.install("-e", ".[test]")
+    install(session, "-e", ".[test]")
     session.run("pytest", *WORKERS, *session.posargs, env=ENV | ONE_THREAD)
     if session.posargs:  # a chosen subset of the tests: no gate
         return
@@ -47,7 +54,7 @@ def peer(session):
     """The optional peer code (pyelastica): its own tests and its conformance checks.
 
     Apart from ``tests`` so that the test session needs no peer install; CI runs both."""
-    session.install("-e", ".[test,peer]")
+    install(session, "-e", ".[test,peer]")
     session.run("python", "-c", "import elastica")  # a missing peer fails here, not as skips
     session.run("pytest", *WORKERS, "tests/test_peer.py", "tests/test_conformance.py",
                 "-k", "test_peer or pyelastica", *session.posargs, env=ENV | ONE_THREAD)
@@ -67,7 +74,7 @@ def bench(session):
     compare = "--compare" in session.posargs
     args = [a for a in session.posargs if a != "--compare"]
     # the peer code (pyelastica) is an optional plug-in: installed for the bench only
-    session.install("-e", ".[test,peer]")
+    install(session, "-e", ".[test,peer]")
     session.run("vibench", "bench", "--jobs", "2", *args, env=ENV)
     speed = ["pytest", "tests/benchmarks", "-m", "speed", "-p", "no:cacheprovider",
              "--benchmark-storage=file://reports/benchmarks", "--benchmark-autosave",
@@ -83,7 +90,7 @@ def bench(session):
 @nox.session
 def baseline(session):
     """Rewrite the regression gate's baseline store (the quick grid) after an intended change."""
-    session.install("-e", ".")
+    install(session, "-e", ".")
     session.run("vibench", "bench", "--quick", "--jobs", "2", "--no-report", "--out", BASELINE,
                 env=ENV)
 
@@ -91,11 +98,11 @@ def baseline(session):
 @nox.session
 def report(session):
     """Rebuild the report from stored results (no re-running)."""
-    session.install("-e", ".")
+    install(session, "-e", ".")
     session.run("vibench", "report", *(session.posargs or ["reports/bench"]), env=ENV)
 
 
 @nox.session
 def lint(session):
-    session.install("ruff")
+    install(session, "ruff")
     session.run("ruff", "check", "vibench", "schemes", "cases", "tests", "noxfile.py")
