@@ -301,6 +301,8 @@ def test_the_persistent_compilation_cache_stores_and_serves_executables(tmp_path
             "print(float(jax.jit(lambda x: jnp.sin(x) * 3.0)(1.0)))")
     env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
     env["VIBENCH_JAX_CACHE"] = str(tmp_path / "cache")
+    # a function this small compiles below vibench's threshold: cache it all the same
+    env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
     for _ in range(2):
         done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                               env=env)

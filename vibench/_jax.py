@@ -7,9 +7,14 @@ The persistent compilation cache is vibench's own setting, so that a bench's
 workers, a second run and the tests share compiled executables however they
 are started: ``$JAX_COMPILATION_CACHE_DIR`` when set (JAX's own variable wins),
 else ``$VIBENCH_JAX_CACHE``, else ``$XDG_CACHE_HOME/vibench/jax`` (by default
-``~/.cache/vibench/jax``); ``VIBENCH_JAX_CACHE=off`` turns it off.  Every
-compile is cached (``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS`` overrides),
-and the cache is bounded to ``CACHE_BYTES`` (least recently used evicted).
+``~/.cache/vibench/jax``); ``VIBENCH_JAX_CACHE=off`` turns it off.  An
+executable is written to it when its compilation took ``MIN_COMPILE_S`` or
+more (``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS`` overrides): every step
+of a scheme, not the hundreds of primitives a model's set-up runs op by op,
+each of which would cost more to write than to compile again (a write took
+27 ms into an empty cache and 118 ms into one of 2500 entries, against about
+60 ms to compile such a primitive).  The cache is bounded to ``CACHE_BYTES``
+(least recently used evicted).
 
 Every executable vibench compiles takes ``compiler_options()``: on the CPU
 backend XLA's legacy loop emitter (``xla_cpu_use_fusion_emitters=False``).
@@ -37,6 +42,8 @@ import jax  # noqa: E402
 
 #: bound of the persistent cache; JAX evicts the least recently used entries beyond it
 CACHE_BYTES = 4 * 2**30
+#: compilations shorter than this (seconds) are not written to the persistent cache
+MIN_COMPILE_S = 0.2
 
 
 def cache_dir() -> str | None:
@@ -58,7 +65,7 @@ def configure() -> None:
     if jax.config.jax_compilation_cache_dir is None:
         jax.config.update("jax_compilation_cache_dir", where)
     if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in os.environ:
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_S)
     if jax.config.jax_compilation_cache_max_size == -1:
         jax.config.update("jax_compilation_cache_max_size", CACHE_BYTES)
 
