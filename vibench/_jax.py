@@ -21,8 +21,10 @@ backend XLA's legacy loop emitter (``xla_cpu_use_fusion_emitters=False``).
 The models' derivative-heavy steps are thousands of small fusions, which the
 MLIR fusion emitters take about 30% longer to compile (a garden-hose
 spacetime-vi-midpoint step 13.0 s -> 9.5 s, a Tsit5 step 7.4 s -> 4.7 s),
-for run times within the machine's noise.  A jaxlib that no longer knows the
-option compiles without it.
+for run times 0 to 11% longer (measured best of 7: free-rod-2d spacetime-vi
++2 to 5%, the 12-node cantilever's spacetime-vi 40 -> 44 ms per 1000 steps,
+Tsit5 there within its run-to-run spread of 340-440 ms).  A jaxlib that no
+longer knows the option compiles without it.
 
 Equinox's run-time checks (``EQX_ON_ERROR``, read when equinox is first
 imported) default here to ``nan``: a failed check turns the output into NaN,
