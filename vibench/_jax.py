@@ -10,10 +10,12 @@ else ``$VIBENCH_JAX_CACHE``, else ``$XDG_CACHE_HOME/vibench/jax`` (by default
 ``~/.cache/vibench/jax``); ``VIBENCH_JAX_CACHE=off`` turns it off.  An
 executable is written to it when its compilation took ``MIN_COMPILE_S`` or
 more (``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS`` overrides): every step
-of a scheme, not the hundreds of primitives a model's set-up runs op by op,
-each of which would cost more to write than to compile again (a write took
-27 ms into an empty cache and 118 ms into one of 2500 entries, against about
-60 ms to compile such a primitive).  The cache is bounded to ``CACHE_BYTES``
+of a scheme, not the hundreds of primitives a model's set-up runs op by op.
+JAX's bounded cache scans its directory on every write: a write took 27 ms
+into an empty cache and 118 ms into one of 2500 entries, against about 60 ms
+to compile such a primitive, so writing them all cost more than it saved
+once the cache had filled (300 such compiles: 19 s unwritten, 55 s written
+into the 2500 entries the test suite leaves).  The cache is bounded to ``CACHE_BYTES``
 (least recently used evicted).
 
 Every executable vibench compiles takes ``compiler_options()``: on the CPU
