@@ -209,10 +209,12 @@ def apparent_df():
     for scheme, shift in (("spacetime-vi", 0.0), ("diffrax-tsit5", 0.2)):
         for dt in (1e-3, 2e-3, 4e-3):
             u_app = 5.0 + shift * dt / 1e-3
-            rows.append({"scheme": scheme, "dt": dt, "u_app": u_app, "u_critical": 5.0,
-                         "rel_shift": u_app / 5.0 - 1})
-    rows.append({"scheme": "diffrax-tsit5", "dt": 8e-3, "u_app": np.nan, "u_critical": 5.0,
-                 "rel_shift": np.nan})
+            rows.append({"scheme": scheme, "dt": dt, "u_app": u_app, "bracket": 1e-4,
+                         "u_critical": 5.0, "rel_shift": u_app / 5.0 - 1})
+    rows.append({"scheme": "diffrax-tsit5", "dt": 8e-3, "u_app": np.nan, "bracket": np.nan,
+                 "u_critical": 5.0, "rel_shift": np.nan})
+    rows.append({"scheme": "diffrax-heun", "dt": 1e-3, "u_app": np.nan, "bracket": np.nan,
+                 "u_critical": 5.0, "rel_shift": np.nan})
     return pd.DataFrame(rows)
 
 
@@ -228,13 +230,18 @@ def dt_limit_df():
 
 
 def test_apparent_speed_chart_lines_and_theory():
-    fig = plotting.apparent_speed_chart(apparent_df(), title="flutter")
-    (ax,) = fig.axes
-    assert ax.get_xscale() == "log"
-    labels = [ln.get_label() for ln in ax.get_lines()]
-    assert labels == ["diffrax-tsit5 (1 without u_app)", "spacetime-vi"]
-    assert len(ax.get_lines()[0].get_xdata()) == 3  # the NaN pair is not drawn
-    assert ax.get_yscale() == "log"
+    fig = plotting.apparent_speed_chart(apparent_df(), title="flutter", tol=1e-4)
+    left, right = fig.axes[:2]
+    assert left.get_xscale() == right.get_xscale() == "log" and right.get_yscale() == "log"
+    # the legend names only the schemes drawn (heun has no apparent speed), and the theory
+    labels = [t.get_text() for t in right.get_legend().get_texts()]
+    assert labels == ["linear theory", "diffrax-tsit5", "spacetime-vi"]
+    (theory,) = [ln for ln in left.get_lines() if ln.get_label() == "linear theory"]
+    assert theory.get_ydata()[0] == 5.0
+    tsit5 = [ln for ln in right.get_lines() if ln.get_color() == plotting.scheme_color(
+        "diffrax-tsit5")]
+    assert len(tsit5[0].get_xdata()) == 3  # the NaN rung is not drawn
+    assert any(ln.get_ydata()[0] == 1e-4 for ln in right.get_lines())  # the bracket width
 
 
 def test_apparent_speed_chart_without_values_notes():
@@ -243,7 +250,7 @@ def test_apparent_speed_chart_without_values_notes():
         warnings.simplefilter("error")
         fig = plotting.apparent_speed_chart(app)
         fig.savefig(io.BytesIO(), format="png")  # a log axis with nothing on it must still draw
-    assert not any(len(ln.get_xdata()) for ln in fig.axes[0].get_lines())
+    assert not any(len(ln.get_xdata()) for ln in fig.axes[1].get_lines())
     assert any("no apparent critical speed" in t.get_text() for t in fig.axes[0].texts)
 
 

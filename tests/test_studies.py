@@ -6,12 +6,25 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from vibench import _report as rp
 from vibench._report import markdown_table, write_report
 from vibench._results import ResultStore, cell_id
 from vibench._runner import Cell, run_cell
+from vibench._study import run_to_end
 from vibench.studies.critical_speed import critical_speed_table
 from vibench.studies.dt_limit import largest_stable_table
-from vibench.studies.flutter import apparent_critical_speed, growth_rate_table
+from vibench.studies.flutter import (
+    APPARENT_COLUMNS,
+    U_TOL,
+    WIDEST,
+    apparent_critical_speed,
+    boundary_search,
+    boundary_text,
+    bracket,
+    crossing,
+    first_bracket,
+    growth_rate_table,
+)
 from vibench.studies.long_time import _equal_dt_text, energy_measure
 from vibench.studies.scaling import scaling_table
 
@@ -34,12 +47,99 @@ def _history(scale, momentum=True):
 U_C = 5.0
 
 
+def _growth_law(u_star, curvature=0.3):
+    """A measured growth rate with its zero at ``u_star`` and curvature in u."""
+    return lambda u: 0.5 * (u - u_star) + curvature * (u - u_star) ** 2
+
+
+def _run_search(search, law, status=lambda dt, u: "ok"):
+    """Run a search on made-up rows: cells are (dt, u); returns the rows and the rounds."""
+    rows, rounds = [], 0
+
+    def run(cells):
+        nonlocal rounds
+        rounds += 1
+        out = [{"scheme": "s", "dt": dt, "status": status(dt, u),
+                "params": json.dumps({"beta": 0.2, "u": u}), "case_u_critical": U_C,
+                "case_growth_rate_theory": 0.5 * (u - U_C),
+                "case_growth_rate_measured": law(dt, u) if status(dt, u) == "ok" else None}
+               for dt, u in cells]
+        rows.extend(out)
+        return out
+
+    run_to_end(search, run)
+    return pd.DataFrame(rows), rounds
+
+
+@pytest.mark.parametrize("u_star", [5.0, 5.31, 4.62])
+def test_flutter_search_brackets_the_crossing_to_its_tolerance(u_star):
+    law = _growth_law(u_star)
+    search = crossing(lambda u: (1e-3, u), U_C)
+    rows, rounds = _run_search(search, lambda dt, u: law(u))
+    seen = zip(rp.flow_speed(rows), rows["case_growth_rate_measured"], strict=True)
+    lo, hi = bracket(dict(seen))
+    assert lo < u_star < hi and hi - lo <= U_TOL * U_C
+    # the first bracket, then at most three rounds of two speeds: the secant through the
+    # two runs nearest the crossing converges quadratically
+    assert rounds <= 4
+    (row,) = apparent_critical_speed(rows).to_dict("records")
+    assert row["u_app"] == pytest.approx(u_star, rel=1e-6) and row["note"] == ""
+    assert row["bracket"] <= U_TOL and row["rel_shift"] == pytest.approx(u_star / U_C - 1,
+                                                                         abs=1e-6)
+
+
+def test_flutter_search_widens_a_bracket_without_sign_change():
+    # decays at 0.9 and 1.1 u_c: the search looks higher, by WIDEN at a time
+    law = _growth_law(1.5 * U_C, curvature=0.0)
+    rows, _ = _run_search(crossing(lambda u: (1e-3, u), U_C, rounds=20), lambda dt, u: law(u))
+    (row,) = apparent_critical_speed(rows).to_dict("records")
+    assert row["u_app"] == pytest.approx(1.5 * U_C, rel=1e-9)
+    # beyond WIDEST it gives up, and the row says where it looked
+    law = _growth_law(3 * U_C, curvature=0.0)
+    rows, _ = _run_search(crossing(lambda u: (1e-3, u), U_C, rounds=20), lambda dt, u: law(u))
+    (row,) = apparent_critical_speed(rows).to_dict("records")
+    assert np.isnan(row["u_app"]) and row["note"].startswith("decays at every speed run")
+    assert rp.flow_speed(rows).max() <= WIDEST[1] * U_C
+
+
+def test_flutter_ladder_stops_at_the_first_dt_that_fails():
+    law = _growth_law(U_C)
+    search = boundary_search(lambda dt, u: (dt, u), (1e-5, 1e-3, 2e-3, 4e-3, 8e-3), U_C)
+    rows, _ = _run_search(search, lambda dt, u: law(u) - dt,
+                     status=lambda dt, u: "unstable" if dt >= 4e-3 and u > U_C else "ok")
+    assert sorted(rows["dt"].unique()) == [1e-5, 1e-3, 2e-3, 4e-3]
+    app = apparent_critical_speed(rows).set_index("dt")
+    # the scheme's damping (-dt) moves its boundary up by dt / 0.5 to first order
+    assert app.loc[2e-3, "u_app"] > app.loc[1e-3, "u_app"] > U_C
+    failed = app.loc[4e-3]
+    assert np.isnan(failed["u_app"]) and np.isnan(failed["rel_shift"])
+    assert failed["note"] == "u=5.5: unstable" and failed["runs"] == 2
+    text = boundary_text(apparent_critical_speed(rows))
+    assert "`s` +0.000798 at dt = 0.002 (up: false stability" in text
+    assert "not ok at dt = 0.004" in text
+
+
+def test_apparent_critical_speed_empty_and_unbracketed():
+    assert apparent_critical_speed(pd.DataFrame()).empty
+    rows = pd.DataFrame({"scheme": "s", "dt": 0.01, "status": "ok", "case_u_critical": 2.0,
+                         "params": ['{"u": 1.0}', '{"u": 3.0}'],
+                         "case_growth_rate_measured": [0.1, 0.5]})
+    (row,) = apparent_critical_speed(rows).to_dict("records")
+    assert list(apparent_critical_speed(rows).columns) == APPARENT_COLUMNS
+    assert np.isnan(row["u_app"]) and row["note"] == "grows at every speed run, down to u=1"
+    wide = rows.assign(case_growth_rate_measured=[-0.1, 0.5])
+    (row,) = apparent_critical_speed(wide).to_dict("records")
+    # the chord's zero, 1 + 0.1 * 2 / 0.6, and a bracket wider than the tolerance
+    assert row["u_app"] == pytest.approx(1 + 0.2 / 0.6) and row["bracket"] == 1.0
+    assert row["note"] == "bracket wider than 0.0001"
+
+
 def _flutter_rows():
-    """Two schemes, two dt, growth rates s(u) = k (u - u_app) with a known zero."""
+    """Two schemes, two dt, the first bracket: growth rates s(u) = k (u - u_app)."""
     rows = []
     for scheme, u_app in (("spacetime-vi", 5.0), ("diffrax-tsit5", 5.2)):
         for dt in (1e-3, 2e-3):
-            for u in (0.9 * U_C, 1.1 * U_C):
+            for u in (0.9 * U_C, 1.1 * U_C, 1.01 * U_C):
                 rows.append({"scheme": scheme, "dt": dt, "status": "ok",
                              "params": json.dumps({"beta": 0.2, "u": u}),
                              "case_u_critical": U_C, "case_growth_rate_theory": 0.5 * (u - U_C),
@@ -47,47 +147,9 @@ def _flutter_rows():
     return pd.DataFrame(rows)
 
 
-def test_apparent_critical_speed_interpolates_zero_crossing():
-    app = apparent_critical_speed(_flutter_rows())
-    assert list(app.columns) == ["scheme", "dt", "u_app", "u_critical", "rel_shift", "sign_ok",
-                                 "note"]
-    assert len(app) == 4
-    got = app.set_index(["scheme", "dt"])
-    assert got.loc[("spacetime-vi", 1e-3), "u_app"] == pytest.approx(5.0)
-    assert got.loc[("diffrax-tsit5", 2e-3), "u_app"] == pytest.approx(5.2)
-    assert got.loc[("diffrax-tsit5", 2e-3), "rel_shift"] == pytest.approx(0.04)
-    assert got["sign_ok"].tolist() == [True] * 4
-    assert (got["u_critical"] == U_C).all()
-
-
-def test_apparent_critical_speed_explicit_numbers_and_sign():
-    rows = pd.DataFrame({"scheme": "s", "dt": 0.01, "status": "ok", "case_u_critical": 2.0,
-                         "params": ['{"u": 1.0}', '{"u": 3.0}'],
-                         "case_growth_rate_measured": [0.1, 0.5]})
-    (row,) = apparent_critical_speed(rows).to_dict("records")
-    # u_app = u1 - s1 (u2 - u1) / (s2 - s1) = 1 - 0.1 * 2 / 0.4 = 0.5
-    assert row["u_app"] == pytest.approx(0.5) and row["rel_shift"] == pytest.approx(-0.75)
-    assert row["sign_ok"] is False  # growth at both speeds
-
-
-def test_apparent_critical_speed_failed_run_keeps_row():
-    rows = _flutter_rows()
-    bad = (rows["scheme"] == "diffrax-tsit5") & (rows["dt"] == 2e-3) & (
-        rows["params"].str.contains('"u": 5.5'))
-    rows.loc[bad, ["status", "case_growth_rate_measured"]] = ["unstable", None]
-    app = apparent_critical_speed(rows).set_index(["scheme", "dt"])
-    assert len(app) == 4
-    failed = app.loc[("diffrax-tsit5", 2e-3)]
-    assert np.isnan(failed["u_app"]) and np.isnan(failed["rel_shift"])
-    assert failed["note"] == "u=5.5: unstable" and failed["sign_ok"] is None
-    assert app.loc[("diffrax-tsit5", 1e-3), "u_app"] == pytest.approx(5.2)
-
-
-def test_apparent_critical_speed_empty_and_single_speed():
-    assert apparent_critical_speed(pd.DataFrame()).empty
-    one = _flutter_rows().iloc[:1]
-    (row,) = apparent_critical_speed(one).to_dict("records")
-    assert np.isnan(row["u_app"]) and row["note"] == "needs runs at two flow speeds"
+def test_first_bracket_keeps_the_runs_at_the_factors():
+    kept = first_bracket(_flutter_rows())
+    assert len(kept) == 8 and sorted(rp.flow_speed(kept).unique()) == [4.5, 5.5]
 
 
 def test_growth_rate_table_sign():
@@ -172,7 +234,7 @@ def test_report_tube_studies_write_figures(tmp_path):
                        "figures/cantilever-flutter-volume.png",
                        "figures/critical-speed-beta.png"]
     md = written["report.md"].read_text(encoding="utf-8")
-    for text in ("Flutter onset on the cantilever (study `flutter`)", "study `dt-limit`",
+    for text in ("Flutter boundary on the cantilever (study `flutter`)", "study `dt-limit`",
                  "Critical flow speed against mass ratio", "| energy_balance_error |",
                  "| spacetime-vi | 0.05 | 0.025 |",
                  "| 0.1 | 16 | flutter | 4.75 | 4.75 | 2.17e-05 |"):
@@ -181,8 +243,8 @@ def test_report_tube_studies_write_figures(tmp_path):
     assert "volume_error" in long
     # bisection tries that were unstable are not listed as failed runs
     assert "Runs that did not succeed" not in md
-    assert md.index("study `critical-speed`") < md.index("study `flutter`") < md.index(
-        "study `dt-limit`")
+    assert md.index("(study `critical-speed`)") < md.index("(study `flutter`)") < md.index(
+        "(study `dt-limit`)")
     # the reference values are the copy of the shared file, to all their digits
     assert "| 0.8 | 16 | — | 13.5 | — |" in md
 
@@ -208,7 +270,7 @@ def test_report_all_failed_tube_studies(tmp_path):
             "figures/cantilever-flutter-dt-limit.png"} <= set(written)
     assert "figures/collapsible-tube-volume.png" not in written  # nothing to draw: no figure
     md = written["report.md"].read_text(encoding="utf-8")
-    assert "u=4.5: failed; u=5.5: failed" in md
+    assert "u=4.5: failed; u=5.05: failed; u=5.5: failed" in md
 
 
 # --- scaling and long-time studies -------------------------------------------------------

@@ -536,34 +536,58 @@ def equilibria_chart(df: pd.DataFrame, title: str | None = None) -> Figure:
     return _finish(fig, [ax_x, ax_g], title)
 
 
-def apparent_speed_chart(app: pd.DataFrame, title: str | None = None) -> Figure:
-    """|u_app / u_critical - 1| against dt per scheme (log-log).
+def apparent_speed_chart(app: pd.DataFrame, title: str | None = None,
+                         tol: float | None = None) -> Figure:
+    """Apparent critical speed against dt per scheme: u_app (left, the linear theory's
+    u_critical as a line, the final bracket as error bars) and |u_app / u_critical - 1|
+    (right, log-log; ``tol``, the bracket's width, dashed).
 
-    ``app`` has the columns of ``vibench._report.apparent_critical_speed``; pairs
-    without a u_app (a run not ok) are counted in the legend; a shift of exactly 0
-    is drawn at 1e-16.
+    ``app`` has the columns of ``vibench.studies.flutter.apparent_critical_speed``;
+    only the schemes with an apparent speed are drawn; a shift of exactly 0 is drawn
+    at 1e-16.
     """
-    fig, (ax,) = _new_figure()
-    dt, shift = _num(app, "dt"), _num(app, "rel_shift").abs().clip(lower=1e-16)
-    good = _positive(dt) & np.isfinite(shift)
+    fig, (left, right) = _new_figure(2, width=11.0)
+    dt, u_app = _num(app, "dt"), _num(app, "u_app")
+    u_c, width = _num(app, "u_critical"), _num(app, "bracket")
+    shift = _num(app, "rel_shift").abs().clip(lower=1e-16)
+    good = _positive(dt) & np.isfinite(u_app)
     for scheme in _schemes(app):
-        mine = app["scheme"].astype(object).eq(scheme)
-        order = np.argsort(dt[mine & good].to_numpy(), kind="stable")
-        missing = int((mine & ~good).sum())
-        ax.plot(dt[mine & good].to_numpy()[order], shift[mine & good].to_numpy()[order],
-                color=scheme_color(scheme), marker=scheme_marker(scheme),
-                label=scheme + (f" ({missing} without u_app)" if missing else ""))
-    ax.set_xscale("log")
+        mine = (app["scheme"].astype(object).eq(scheme) & good).to_numpy()
+        if not mine.any():
+            continue
+        order = np.argsort(dt[mine].to_numpy(), kind="stable")
+        x = dt[mine].to_numpy()[order]
+        style = {"color": scheme_color(scheme), "marker": scheme_marker(scheme)}
+        err = (0.5 * width * u_c)[mine].to_numpy()[order]
+        left.errorbar(x, u_app[mine].to_numpy()[order], yerr=np.nan_to_num(err), label=scheme,
+                      capsize=2, **style)
+        right.plot(x, shift[mine].to_numpy()[order], **style)
+    crit = u_c[np.isfinite(u_c)]
+    if len(crit):
+        left.axhline(float(crit.iloc[0]), color="0.3", linestyle="--", linewidth=1,
+                     label="linear theory")
+    for ax in (left, right):
+        ax.set_xscale("log")
+        ax.set_xlabel("time step dt")
     if good.any():
-        ax.set_yscale("log")
+        right.set_yscale("log")
+        if tol:
+            right.axhline(tol, color="0.5", linestyle=":", linewidth=1)
+            right.annotate("bracket width", (1.0, tol), xycoords=("axes fraction", "data"),
+                           ha="right", va="bottom", fontsize="x-small", color="0.4")
     else:
-        _note(ax, "no apparent critical speed (needs both flow speeds ok)")
+        for ax in (left, right):
+            _note(ax, "no apparent critical speed")
         span = dt[_positive(dt)]
-        ax.set_xlim((span.min() / 2, span.max() * 2) if len(span) else (1e-4, 1e-1))
-    ax.set_xlabel("time step dt")
-    ax.set_ylabel("|apparent u_cf / linear theory - 1|")
-    _legend(ax)
-    return _finish(fig, [ax], title)
+        for ax in (left, right):
+            ax.set_xlim((span.min() / 2, span.max() * 2) if len(span) else (1e-4, 1e-1))
+    left.set_ylabel("apparent u_cf")
+    right.set_ylabel("|apparent u_cf / linear theory - 1|")
+    handles, labels = left.get_legend_handles_labels()
+    if handles:
+        right.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                     fontsize="small", frameon=False)
+    return _finish(fig, [left, right], title)
 
 
 def dt_tries(df: pd.DataFrame) -> pd.DataFrame:
