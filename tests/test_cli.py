@@ -71,6 +71,13 @@ def test_bench_of_an_unknown_case_is_bad_input_and_writes_nothing(tmp_path, caps
     assert not out.exists()
 
 
+def test_bench_on_two_grids_at_once_is_bad_input(tmp_path, capsys):
+    out = tmp_path / "b"
+    assert main(["bench", "--quick", "--full", "--out", str(out)]) == 2
+    assert "--quick and --full are two grids" in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_report_on_a_directory_without_results_is_bad_input(tmp_path, capsys):
     assert main(["report", str(tmp_path)]) == 2
     assert "no stored results" in capsys.readouterr().err

@@ -16,7 +16,7 @@ store as they arrive; a row for a cell already stored by the same code in this
 run (a task run twice) is skipped.  At the end the store is compacted, its
 views are written and the report is rebuilt.
 
-A full run (no ``--study``, ``--scheme`` or ``--case`` subset) retires the rows
+A whole run (no ``--study``, ``--scheme`` or ``--case`` subset) retires the rows
 of cells that are no longer in the grid into ``retired.jsonl``.
 """
 
@@ -37,6 +37,7 @@ import pandas as pd
 
 from vibench import _registry
 from vibench._executors import Executor, Handle, SerialExecutor
+from vibench._interfaces import BadInput
 from vibench._results import ResultStore, _from_json, cell_id
 from vibench._runner import Cell, code_version
 from vibench._study import AbstractStudy, Plan, check_names
@@ -46,12 +47,18 @@ def _log(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 
 
-def make_plan(quick: bool = False, schemes=None, cases=None) -> Plan:
+def make_plan(quick: bool = False, schemes=None, cases=None, full: bool = False) -> Plan:
+    if quick and full:
+        raise BadInput("--quick and --full are two grids; choose one (or neither: the default)")
     chosen = check_names("scheme", schemes)
     check_names("case", cases)
     loaded = _registry.available("scheme")
     return Plan(quick, {n: cls() for n, cls in loaded.items() if chosen is None or n in chosen},
-                None if cases is None else frozenset(cases))
+                None if cases is None else frozenset(cases), full=full)
+
+
+def grid_name(quick: bool = False, full: bool = False) -> str:
+    return "quick" if quick else "full" if full else "default"
 
 
 def studies(names=None) -> list[AbstractStudy]:
@@ -253,11 +260,12 @@ def _interruptible():
 
 
 def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=None, cases=None,
-          executor: Executor | None = None, log=_log, report: bool = True) -> int:
+          executor: Executor | None = None, log=_log, report: bool = True,
+          full: bool = False) -> int:
     """Run every planned cell not yet stored by the current code; write views and report."""
-    plan = make_plan(quick, schemes, cases)
+    plan = make_plan(quick, schemes, cases, full)
     chosen = studies(study_names)
-    full = study_names is None and schemes is None and cases is None
+    whole = study_names is None and schemes is None and cases is None
     executor = executor or SerialExecutor()
     store = ResultStore(out)
     if store.rejected:
@@ -307,7 +315,7 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
     warm = _warm_cells([c for c in todo if c.study in timing] + first, plan)
     n_search = len(searches[False]) + len(searches[True])
     log(f"vibench bench: {len(chosen)} studies, {len(static)} cells and {n_search} searches "
-        f"({'quick' if quick else 'default'} grid); {len(static) - len(todo)} stored, "
+        f"({grid_name(quick, full)} grid); {len(static) - len(todo)} stored, "
         f"{len(todo)} to run -> {out}")
     if stale:
         log(f"vibench bench: {sum(stale.values())} stored cells were made by code that has "
@@ -329,8 +337,8 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
             phases["timing_s"] = time.perf_counter() - t
         completed = True
     finally:
-        # only a complete full run knows which cells the grid has: retire the others then
-        retired = store.compact(keep=_planned_ids(static, engine) if full and completed
+        # only a complete whole run knows which cells the grid has: retire the others then
+        retired = store.compact(keep=_planned_ids(static, engine) if whole and completed
                                 else None)
         if retired:
             log(f"vibench bench: {retired} stored rows are no longer in the grid: moved to "
@@ -341,7 +349,7 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
         f": compile {tally.compile_s:.0f} s, run {tally.run_s:.0f} s"
         + (f" (and {tally.warm_s:.0f} s compiling the timing studies' executables ahead)"
            if tally.warm_s else ""))
-    extra = {"grid": "quick" if quick else "default",
+    extra = {"grid": grid_name(quick, full),
              "bench": {"executor": executor.name, "workers": executor.width,
                        "warm_compile_s": round(tally.warm_s, 1),
                        **{k: round(v, 1) for k, v in phases.items()}}}

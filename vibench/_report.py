@@ -272,6 +272,11 @@ def report_blocks(store: ResultStore) -> list:
     ordered = sorted(studies.values(), key=lambda s: (s.order, s.name))
     summary = [b for study in ordered if not rows_of(table, study.name).empty
                for b in study.summary(rows_of(table, study.name), store)]
+    grid = prov.get("grid")
+    if grid:
+        command = {"quick": "vibench bench --quick", "full": "vibench bench --full"}.get(
+            grid, "vibench bench")
+        summary.insert(0, Para(f"Made by the {grid} grid (`{command}`); see the provenance."))
     if summary:
         blocks += [Heading("Summary"), *summary]
     blocks += provenance_blocks(prov)

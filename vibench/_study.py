@@ -39,12 +39,15 @@ class Plan:
     """What a study plans its cells for: the grid and the schemes and cases on offer.
 
     ``schemes``: the registered schemes that load (or the ``--scheme`` subset),
-    as instances; ``cases``: the ``--case`` subset (None: every case).
+    as instances; ``cases``: the ``--case`` subset (None: every case); ``full``:
+    the full grid (``vibench bench --full``), where a study may run longer
+    horizons and schemes the default grid leaves out for its time budget.
     """
 
     quick: bool
     schemes: dict[str, AbstractScheme]
     cases: frozenset[str] | None = None
+    full: bool = False
 
     def case(self, name: str, nodes: int | None = None, params: Iterable = ()) -> AbstractCase:
         return _case(name, nodes, tuple(sorted(dict(params).items())))

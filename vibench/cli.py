@@ -64,8 +64,11 @@ def _parser() -> argparse.ArgumentParser:
     stab.add_argument("--json", action="store_true")
     bench = sub.add_parser("bench", help="the default grid (or a subset): table and report")
     bench.add_argument("--quick", action="store_true", help="a small grid (smoke test)")
+    bench.add_argument("--full", action="store_true",
+                       help="the full grid: longer horizons, every scheme on them (hours)")
     bench.add_argument("--out", type=Path, default=None,
-                       help="result store (default reports/bench, reports/quick with --quick)")
+                       help="result store (default reports/bench; reports/quick with --quick, "
+                            "reports/full with --full)")
     bench.add_argument("--study", action="append", default=None, metavar="NAME",
                        help="only this study (repeatable); `vibench list` names them")
     bench.add_argument("--scheme", action="append", default=None, metavar="NAME",
@@ -194,18 +197,20 @@ def cmd_bench(args) -> int:
     from vibench._bench import bench
     from vibench._executors import make_executor
 
-    out = args.out or (DEFAULT_OUT.with_name("quick") if args.quick else DEFAULT_OUT)
+    grid = "quick" if args.quick else "full" if args.full else None
+    out = args.out or (DEFAULT_OUT.with_name(grid) if grid else DEFAULT_OUT)
     kind = args.executor or ("pool" if args.jobs > 1 else "serial")
     if kind == "dask" and args.jobs != 1:
         raise BadInput("--jobs sets a local pool; with --executor dask the cluster's workers "
                        "run the cells")
     from vibench._bench import make_plan, studies
 
-    make_plan(args.quick, args.scheme, args.case)  # bad names fail before anything starts
+    # bad names (and --quick with --full) fail before anything starts
+    make_plan(args.quick, args.scheme, args.case, args.full)
     studies(args.study)
     executor = make_executor(kind, args.jobs, args.scheduler)
     return bench(out, quick=args.quick, study_names=args.study, schemes=args.scheme,
-                 cases=args.case, executor=executor, report=not args.no_report)
+                 cases=args.case, executor=executor, report=not args.no_report, full=args.full)
 
 
 def cmd_report(args) -> int:
