@@ -1,6 +1,7 @@
 """The open bench: plug-in schemes enter it, code versions key its rows, executors run it."""
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -343,6 +344,29 @@ def test_dask_executor_gives_the_serial_rows_and_survives_a_killed_worker(tmp_pa
     assert not list((tmp_path / "dask").glob("**/.tmp*"))
 
 
+def test_the_full_grid_adds_the_baselines_and_the_ring_to_the_horizons(monkeypatch):
+    from vibench.studies import horizon
+
+    monkeypatch.setattr(horizon, "ring_period", lambda nodes: 0.07)
+    (study,) = studies(["horizon"])
+    first = {}
+    for grid in ("default", "full"):
+        cells = []
+        for search in study.searches(make_plan(full=grid == "full")):
+            cells += next(search)
+            search.close()
+        first[grid] = cells
+    plan = make_plan()
+    symplectic = {s.name for s in plan.schemes.values() if s.symplectic}
+    assert {c.scheme for c in first["default"]} <= symplectic
+    assert {c.case for c in first["default"]} == {"supported-pipe", "cantilever-flutter"}
+    assert {c.scheme for c in first["full"]} - symplectic  # the baselines
+    ring = [c for c in first["full"] if c.case == "fluid-ring"]
+    assert ring and all(c.steps == math.ceil(100 * 0.07 / c.dt) for c in ring)
+    # each search starts at the largest step of its ladder
+    assert {c.dt for c in first["default"]} == {horizon.DTS[0]}
+
+
 def test_quick_grid_plans_every_study():
     plan = make_plan(quick=True)
     planned = {st.name for st in studies() if st.cells(plan) or st.searches(plan)}
@@ -350,12 +374,15 @@ def test_quick_grid_plans_every_study():
                        "flutter", "dt-limit", "section", "scaling", "long-time"}
 
 
-@pytest.mark.parametrize("quick", [True, False])
-def test_every_planned_cell_is_valid_input_for_its_case(quick):
-    # the cells known up front and the first of every search, on both grids
+@pytest.mark.parametrize("grid", ["quick", "default", "full"])
+def test_every_planned_cell_is_valid_input_for_its_case(grid, monkeypatch):
+    # the cells known up front and the first of every search, on every grid
     from vibench._runner import make_case
+    from vibench.studies import horizon
 
-    plan = make_plan(quick=quick)
+    # the ring's period is a linearization of its own (5 s): its value is not what is tested
+    monkeypatch.setattr(horizon, "ring_period", lambda nodes: 0.07)
+    plan = make_plan(quick=grid == "quick", full=grid == "full")
     for st in studies():
         cells = list(st.cells(plan))
         for search in st.searches(plan):

@@ -138,6 +138,13 @@ def test_energy_history_semilogy_with_floor():
     assert np.all(y > 0) and y.min() == pytest.approx(1e-17)  # sin(0) = 0 is clipped
 
 
+def test_energy_history_on_a_log_time_axis_leaves_out_t_zero():
+    fig = plotting.energy_history(history_df(), log_time=True)
+    (ax,) = fig.axes
+    assert ax.get_xscale() == ax.get_yscale() == "log"
+    assert all(ln.get_xdata().min() > 0 and len(ln.get_xdata()) == 49 for ln in ax.get_lines())
+
+
 def test_momentum_history_two_panels_and_not_applicable():
     fig = plotting.momentum_history(history_df())
     linear, angular = fig.axes

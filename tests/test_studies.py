@@ -134,6 +134,31 @@ def test_apparent_critical_speed_empty_and_unbracketed():
     assert row["note"] == "bracket wider than 0.0001"
 
 
+def test_horizon_drift_verdicts_from_the_histories(tmp_path):
+    from vibench.studies.horizon import drift_rows, drift_text
+
+    store = ResultStore(tmp_path)
+    t = np.linspace(0.0, 100.0, 201)
+    laws = {"spacetime-vi": 1e-4 * np.sin(3 * t) ** 2,  # bounded: no trend
+            "symplectic-euler": 1e-5 * t}  # drifting: all trend
+    for scheme, err in laws.items():
+        _add(store, pd.DataFrame({"t": t, "energy_balance_error": err}), study="horizon",
+             case="cantilever-flutter", scheme=scheme, nodes=12, dt=2.5e-4, steps=400_000,
+             status="ok", energy_balance_error=float(np.max(np.abs(err))))
+    _add(store, pd.DataFrame({"t": t[:3], "energy_balance_error": [0.0, 1.0, 2.0]}),
+         study="horizon", case="cantilever-flutter", scheme="spacetime-vi", nodes=12,
+         dt=2.5e-3, steps=40_000, status="unstable")
+    table = drift_rows(store.table(), store).set_index("scheme")
+    assert list(table.index) == ["spacetime-vi", "symplectic-euler"]  # the ok runs only
+    assert table.loc["spacetime-vi", "verdict"] == "bounded"
+    assert table.loc["symplectic-euler", "verdict"] == "drifting"
+    assert table.loc["symplectic-euler", "trend"] == pytest.approx(1e-3)
+    assert table.loc["symplectic-euler", "largest"] == pytest.approx(1e-3)
+    assert table["measure"].eq("energy_balance_error").all()
+    assert "`symplectic-euler` (dt = 0.00025) drifting: largest 0.001" in drift_text(
+        table.reset_index())
+
+
 def _flutter_rows():
     """Two schemes, two dt, the first bracket: growth rates s(u) = k (u - u_app)."""
     rows = []

@@ -315,7 +315,8 @@ def _node_axis(ax, nodes, label: str) -> None:
     ax.set_xlabel(label)
 
 
-def _history_panel(ax, hist: pd.DataFrame, column: str, ylabel: str) -> None:
+def _history_panel(ax, hist: pd.DataFrame, column: str, ylabel: str,
+                   log_time: bool = False) -> None:
     values = _num(hist, column)
     if not np.isfinite(values).any():
         _blank(ax, "not applicable")
@@ -324,16 +325,20 @@ def _history_panel(ax, hist: pd.DataFrame, column: str, ylabel: str) -> None:
     t = _num(hist, "t")
     for scheme in _schemes(hist):
         mine = hist["scheme"].astype(object).eq(scheme) & np.isfinite(values)
+        if log_time:  # t = 0 has no place on a log axis
+            mine &= t > 0
         order = np.argsort(t[mine].to_numpy(), kind="stable")
         y = np.maximum(np.abs(values[mine].to_numpy()[order]), _FLOOR)
         ax.plot(t[mine].to_numpy()[order], y, color=scheme_color(scheme), lw=1.2, label=scheme)
     ax.set_yscale("log")
+    if log_time:
+        ax.set_xscale("log")
     ax.set_xlabel("t")
     ax.set_ylabel(ylabel)
 
 
 _HISTORY_LABELS = {
-    "energy_error": "|E(t) - E(0)| / |E(0)|",
+    "energy_error": "|E(t) - E(0)| / energy scale",
     "energy_balance_error": "|E(t) - E(0) - ∫P dt| / energy scale",
     "volume_error": "|volume / constraint residual|",
     "rotation_drift": "max_i | |quaternion_i| - 1 |",
@@ -341,10 +346,11 @@ _HISTORY_LABELS = {
 
 
 def energy_history(hist: pd.DataFrame, title: str | None = None,
-                   column: str = "energy_error") -> Figure:
-    """|relative energy error| against time per scheme (zeros clipped to 1e-17)."""
+                   column: str = "energy_error", log_time: bool = False) -> Figure:
+    """|relative energy error| against time per scheme (zeros clipped to 1e-17); on a log
+    time axis with ``log_time`` (long horizons: bounded and drifting errors apart)."""
     fig, (ax,) = _new_figure()
-    _history_panel(ax, hist, column, _HISTORY_LABELS.get(column, f"|{column}|"))
+    _history_panel(ax, hist, column, _HISTORY_LABELS.get(column, f"|{column}|"), log_time)
     _legend(ax)
     return _finish(fig, [ax], title)
 
