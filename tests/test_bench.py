@@ -344,7 +344,7 @@ def test_dask_executor_gives_the_serial_rows_and_survives_a_killed_worker(tmp_pa
     assert not list((tmp_path / "dask").glob("**/.tmp*"))
 
 
-def test_the_full_grid_adds_the_baselines_and_the_ring_to_the_horizons(monkeypatch):
+def test_the_full_grid_adds_the_baselines_to_the_horizons(monkeypatch):
     from vibench.studies import horizon
 
     monkeypatch.setattr(horizon, "ring_period", lambda nodes: 0.07)
@@ -359,7 +359,8 @@ def test_the_full_grid_adds_the_baselines_and_the_ring_to_the_horizons(monkeypat
     plan = make_plan()
     symplectic = {s.name for s in plan.schemes.values() if s.symplectic}
     assert {c.scheme for c in first["default"]} <= symplectic
-    assert {c.case for c in first["default"]} == {"supported-pipe", "cantilever-flutter"}
+    assert {c.case for c in first["default"]} == {"supported-pipe", "cantilever-flutter",
+                                                   "fluid-ring"}
     assert {c.scheme for c in first["full"]} - symplectic  # the baselines
     ring = [c for c in first["full"] if c.case == "fluid-ring"]
     assert ring and all(c.steps == math.ceil(100 * 0.07 / c.dt) for c in ring)

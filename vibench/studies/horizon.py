@@ -1,20 +1,23 @@
 """Study ``horizon``: energy over 100 periods of each tube's slowest mode.
 
-The supported pipe (``TUBE`` setup, its default flow speed, closed: energy)
-and the cantilever below flutter (``TUBE``, 0.8 u_cf, open: energy balance),
-at ``NODES`` nodes, each over ``PERIODS`` periods of the slowest mode of its
-own linearization at its flow speed (the case's spectrum).  Each scheme runs
-at the largest step of ``DTS`` it takes stably: a search tries the larger
-first and the smaller only where that run is not ok.
+The supported pipe (``TUBE`` setup, its default flow speed, closed: energy),
+the cantilever below flutter (``TUBE``, 0.8 u_cf, open: energy balance), each
+at ``NODES`` nodes over ``PERIODS`` periods of the slowest mode of its own
+linearization at its flow speed (the case's spectrum), and the fluid ring (its
+defaults) over ``PERIODS`` periods of its lowest flexural mode: from the
+linearization of the dry ring about its circle with the fluid's mass added to
+the wall's, flow and spin off (an estimate of the slowest period, which flow
+and spin change).  Each scheme runs at the largest step of ``DTS`` it takes
+stably: a search tries the larger first and the smaller only where that run
+is not ok.  Each run saves as many frames as the ``long`` (tubes) and
+``spatial`` (ring) studies' runs of its case, so that it uses their
+executables.
 
 The question is the symplectic schemes' (is their energy error bounded or
 does it drift?), so the default grid runs them; the Runge-Kutta baselines
-cost about 0.5 ms per step on these tubes (0.1 ms for a variational step), 3
-to 5 minutes a run over these horizons, and run on the full grid (``vibench
-bench --full``), which also adds the fluid ring over ``PERIODS`` periods of its
-lowest flexural mode (from the linearization of the dry ring about its
-circle, the fluid's mass added to the wall's, flow and spin off: an estimate
-of the slowest period, which flow and spin change).
+cost about 0.5 ms per step on the planar tubes and 1.7 ms on the ring (0.05
+to 0.25 ms for a variational step), 1 to 5 minutes a run over these
+horizons, and run on the full grid (``vibench bench --full``).
 """
 
 from __future__ import annotations
@@ -27,17 +30,16 @@ import pandas as pd
 
 from vibench import _report as rp
 from vibench._report import Heading, Image, Para, Table
-from vibench._runner import Cell
+from vibench._runner import Cell, choose_frames
 from vibench._study import AbstractStudy, Plan
 from vibench.studies._common import TUBE, TUBE_NODES, flutter_speed
+from vibench.studies.long import TUBE_STEPS
 
 PERIODS = 100
 NODES = TUBE_NODES
 #: larger first: each scheme runs the first it takes stably
 DTS = (2.5e-3, 2.5e-4)
 CANTILEVER_FACTOR = 0.8
-#: saved frames (as many as the other cantilever studies': the same executables)
-FRAMES = 201
 #: a run whose energy-error trend over the horizon is at least this fraction of its
 #: largest error is called drifting, else bounded (``drift_rows``)
 DRIFTING = 0.5
@@ -82,16 +84,23 @@ def _periods(plan: Plan, case: str, params) -> float:
     return slowest_period(plan.case(case, NODES, params))
 
 
-def setups(plan: Plan) -> list[tuple[str, tuple]]:
+def setups(plan: Plan) -> list[tuple[str, tuple, int]]:
+    """``(case, params, frames)``: the frames of the ``long`` and ``spatial`` studies' runs
+    of the case (their executables)."""
     out = []
     if plan.has_case("supported-pipe"):
         out.append(("supported-pipe", TUBE + (("amplitude", 0.05),)))
     if plan.has_case("cantilever-flutter"):
         u = round(CANTILEVER_FACTOR * flutter_speed(NODES), 6)
         out.append(("cantilever-flutter", TUBE + (("amplitude", 0.05), ("u", u))))
-    if plan.full and plan.has_case(RING):
+    if plan.has_case(RING):
         out.append((RING, ()))
-    return out
+    frames = []
+    for case, params in out:
+        inst = plan.case(case, NODES, params)
+        steps = inst.default_steps if case == RING else TUBE_STEPS
+        frames.append(choose_frames(steps, inst.model.n_dof))
+    return [(case, params, f) for (case, params), f in zip(out, frames, strict=True)]
 
 
 def largest_stable(cell_at, dts=DTS):
@@ -164,8 +173,8 @@ class Horizon(AbstractStudy):
         "Over a hundred periods of each tube's slowest mode, does each scheme's energy error "
         "stay bounded or drift?")
     description: ClassVar[str] = (
-        "supported pipe and cantilever over 100 slow periods (ring too on --full): energy "
-        "histories")
+        "supported pipe, cantilever and fluid ring over 100 slow periods: energy histories "
+        "(the baselines on --full)")
     order: ClassVar[int] = 25
     histories: ClassVar[bool] = True
 
@@ -173,7 +182,7 @@ class Horizon(AbstractStudy):
         if plan.quick:
             return []
         out = []
-        for case, params in setups(plan):
+        for case, params, frames in setups(plan):
             inst = plan.case(case, NODES, params)
             t_final = PERIODS * _periods(plan, case, params)
             for s in plan.supporting(case, NODES, params,
@@ -182,10 +191,10 @@ class Horizon(AbstractStudy):
                 if not dts:
                     continue
 
-                def cell_at(dt, s=s, case=case, params=params, t_final=t_final):
+                def cell_at(dt, s=s, case=case, params=params, t_final=t_final, f=frames):
                     return Cell(case, s.name, nodes=NODES, dt=dt,
                                 steps=math.ceil(t_final / dt), params=params,
-                                frames=FRAMES, study=self.name)
+                                frames=f, study=self.name)
 
                 out.append(largest_stable(cell_at, dts))
         return out

@@ -27,6 +27,8 @@ LONG_COLUMNS = [
 ]
 ROD_CASES = ("free-rod-2d", "stretch3")
 TUBE_CASES = ("supported-pipe", "cantilever-flutter", "collapsible-tube")
+#: the tubes' long runs: this many steps of dt 1e-4 (every step saved)
+TUBE_STEPS = 3000
 ROTATION_NOTE = (
     "Rotation drift: `max_i | |quaternion_i| - 1 |`. The variational schemes move each "
     "node's rotation by a Cayley step (a unit quaternion times a unit quaternion), so "
@@ -113,7 +115,7 @@ class Long(AbstractStudy):
             stretch3 = {"steps": 500, "frames": frames}
         cells = case_cells(plan, self.name, "free-rod-2d", **rod)
         cells += case_cells(plan, self.name, "stretch3", **stretch3)
-        nodes, steps = (6, 200) if plan.quick else (TUBE_NODES, 3000)
+        nodes, steps = (6, 200) if plan.quick else (TUBE_NODES, TUBE_STEPS)
         for case in TUBE_CASES:
             if plan.quick and case != "cantilever-flutter":
                 continue
