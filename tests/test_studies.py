@@ -71,7 +71,7 @@ def _run_search(search, law, status=lambda dt, u: "ok"):
     return pd.DataFrame(rows), rounds
 
 
-@pytest.mark.parametrize("u_star", [5.0, 5.31, 4.62])
+@pytest.mark.parametrize("u_star", [5.02, 5.31, 4.62])
 def test_flutter_search_brackets_the_crossing_to_its_tolerance(u_star):
     law = _growth_law(u_star)
     search = crossing(lambda u: (1e-3, u), U_C)
@@ -79,9 +79,9 @@ def test_flutter_search_brackets_the_crossing_to_its_tolerance(u_star):
     seen = zip(rp.flow_speed(rows), rows["case_growth_rate_measured"], strict=True)
     lo, hi = bracket(dict(seen))
     assert lo < u_star < hi and hi - lo <= U_TOL * U_C
-    # the first bracket, then at most three rounds of two speeds: the secant through the
-    # two runs nearest the crossing converges quadratically
-    assert rounds <= 4
+    # the first round (three speeds), then one of two: the quadratic through the three
+    # runs nearest the crossing is exact on this law
+    assert rounds == 2 and len(rows) == 5
     (row,) = apparent_critical_speed(rows).to_dict("records")
     assert row["u_app"] == pytest.approx(u_star, rel=1e-6) and row["note"] == ""
     assert row["bracket"] <= U_TOL and row["rel_shift"] == pytest.approx(u_star / U_C - 1,
@@ -113,7 +113,7 @@ def test_flutter_ladder_stops_at_the_first_dt_that_fails():
     assert app.loc[2e-3, "u_app"] > app.loc[1e-3, "u_app"] > U_C
     failed = app.loc[4e-3]
     assert np.isnan(failed["u_app"]) and np.isnan(failed["rel_shift"])
-    assert failed["note"] == "u=5.5: unstable" and failed["runs"] == 2
+    assert failed["note"] == "u=5.5: unstable" and failed["runs"] == 3
     text = boundary_text(apparent_critical_speed(rows))
     assert "`s` +0.000798 at dt = 0.002 (up: false stability" in text
     assert "not ok at dt = 0.004" in text

@@ -5,16 +5,16 @@ sets it) over ``HORIZON``: each run's growth rate is the least-squares slope
 of its projection on the linear theory's left flutter eigenvector (the
 case's ``growth_rate_measured``).  Per scheme and dt a search finds the flow
 speed where that measured rate changes sign, by bracketing: it starts at
-``FACTORS`` times the linearization's critical speed (widening the bracket
-by ``WIDEN`` where both decay or both grow, up to ``WIDEST``), then runs two
-speeds ``U_TOL * u_critical`` apart about the zero of the secant through the
-two runs nearest the crossing, until the bracket is at most ``U_TOL *
+``FIRST`` times the linearization's critical speed (widening the bracket by
+``WIDEN`` where all decay or all grow, up to ``WIDEST``), then runs two
+speeds ``U_TOL * u_critical`` apart about the zero of the quadratic through
+the three runs nearest the crossing, until the bracket is at most ``U_TOL *
 u_critical`` wide.  The apparent critical speed is the crossing interpolated
 inside that bracket.  The dt ladder ``DTS`` runs upward from each scheme's
 first rung and stops at the first rung where a run is not ok (its stability
 limit); rungs beyond a scheme's declared step budget are left out.  Schemes of
-declared order ``HIGH_ORDER`` and above start at the second rung: their
-error at the first is far below the bracket.
+declared order ``HIGH_ORDER`` and above start at the second rung, and above
+``MAX_ORDER`` they are left out: their error there is far below the bracket.
 """
 
 from __future__ import annotations
@@ -36,10 +36,12 @@ APPARENT_COLUMNS = ["scheme", "dt", "u_app", "bracket", "u_critical", "rel_shift
                     "note"]
 #: the dt ladder, up to the largest step any scheme here is stable at (the midpoint VI's
 #: bisected limit on the cantilever is 2.6e-2)
-DTS = (1e-4, 2.5e-4, 1e-3, 4e-3, 1e-2, 2e-2)
+DTS = (1e-4, 2.5e-4, 1e-3, 1e-2, 2e-2)
 HORIZON = 1.0
-#: the first bracket, in units of the linear theory's critical speed
+#: the first bracket, in units of the linear theory's critical speed, and the first
+#: round's speeds (its ends and its middle: a quadratic through them starts the search)
 FACTORS = (0.9, 1.1)
+FIRST = (0.9, 1.0, 1.1)
 #: a bracket without a sign change is widened by this factor, within these bounds
 WIDEN, WIDEST = 1.25, (0.5, 2.0)
 #: the search stops when the bracket is at most this wide (relative to u_critical)
@@ -50,6 +52,9 @@ ROUNDS = 8
 FLOOR_FACTOR = 10
 #: declared order from which the first rung is left out
 HIGH_ORDER = 4
+#: declared order above which a scheme is left out: at the second rung the fifth-order
+#: pairs' boundary already lies within the measurement's floor (see boundary_text)
+MAX_ORDER = 5
 #: saved frames: the growth rate is a least-squares fit over them; the dt-limit and
 #: long-time studies save as many, so that their cantilever runs share one executable
 FRAMES = 201
@@ -76,16 +81,22 @@ def bracket(seen: dict[float, float]) -> tuple[float | None, float | None]:
     return (max(below) if below else None), hi
 
 
-def _secant_zero(seen: dict[float, float], lo: float, hi: float) -> float:
-    """The zero of the secant through the two runs nearest the crossing (smallest |s|),
-    or, where that falls outside the bracket, of the chord through its ends."""
-    near = sorted(seen, key=lambda u: abs(seen[u]))[:2]
-    (u1, u2) = near
-    s1, s2 = seen[u1], seen[u2]
-    if s1 != s2:
-        g = u1 - s1 * (u2 - u1) / (s2 - s1)
-        if lo < g < hi:
-            return g
+def _nearest_zero(seen: dict[float, float], lo: float, hi: float) -> float:
+    """The zero inside the bracket of the polynomial (up to quadratic) through the three
+    runs nearest the crossing (smallest |s|), or, where it has none there, of the chord
+    through the bracket's ends."""
+    import numpy as np
+
+    near = sorted(seen, key=lambda u: abs(seen[u]))[:3]
+    if len(near) >= 2:
+        # centred and scaled on the bracket, so that the fit is well conditioned
+        x = (np.asarray(near) - lo) / (hi - lo)
+        coef = np.polyfit(x, [seen[u] for u in near], len(near) - 1)
+        roots = [lo + float(r.real) * (hi - lo) for r in np.roots(coef)
+                 if abs(r.imag) <= 1e-12 and 0.0 < r.real < 1.0]
+        if roots:
+            chord = lo - seen[lo] * (hi - lo) / (seen[hi] - seen[lo])
+            return min(roots, key=lambda g: abs(g - chord))
     return lo - seen[lo] * (hi - lo) / (seen[hi] - seen[lo])
 
 
@@ -101,7 +112,7 @@ def next_speeds(seen: dict[float, float], u_c: float, tol: float = U_TOL) -> lis
         return [_speed(u)] if u >= WIDEST[0] * u_c else []
     if hi - lo <= tol * u_c:
         return []
-    g, half = _secant_zero(seen, lo, hi), 0.45 * tol * u_c
+    g, half = _nearest_zero(seen, lo, hi), 0.45 * tol * u_c
     return sorted({_speed(u) for u in (g - half, g + half) if lo < _speed(u) < hi})
 
 
@@ -110,7 +121,7 @@ def crossing(cell_at: Callable[[float], Cell], u_c: float, rounds: int = ROUNDS,
     """Search one dt: yields the cells of each round, receives their rows; returns False
     where a run was not ok (or measured no growth rate), True otherwise."""
     seen: dict[float, float] = {}
-    speeds = [_speed(f * u_c) for f in FACTORS]
+    speeds = [_speed(f * u_c) for f in FIRST]
     for _ in range(rounds):
         rows = yield [cell_at(u) for u in speeds]
         for u, row in zip(speeds, rows, strict=True):
@@ -272,7 +283,7 @@ class Flutter(AbstractStudy):
         dts, horizon, rounds = (DTS[:1], 0.1, 1) if plan.quick else (DTS, HORIZON, ROUNDS)
         case = plan.case(CASE, nodes, TUBE)
         out = []
-        for s in plan.take(CASE, nodes, TUBE):
+        for s in plan.take(CASE, nodes, TUBE, where=lambda s: s.temporal_order <= MAX_ORDER):
             ladder = [dt for dt in dts if s.within_budget(case, int(round(horizon / dt)))]
             if s.temporal_order >= HIGH_ORDER and not plan.quick:
                 ladder = [dt for dt in ladder if dt > DTS[0]]
