@@ -48,22 +48,39 @@ def rod_params(stiffness: float) -> tuple:
 
 
 @functools.cache
+def _rod_matrices(nodes: int):
+    """Compiled ``(q, prm) -> (K, M)`` of the rod at ``nodes``: one executable for every
+    stiffness (the parameters are traced)."""
+    from vibench._jax import jit
+    from vibench._runner import make_case
+
+    model = make_case(ROD_CASE, nodes, {}).model
+
+    def matrices(q, prm):
+        import jax
+        import jax.numpy as jnp
+
+        zero = jnp.zeros_like(q)
+        stiff = jax.hessian(lambda x: -model.lagrangian(x, zero, prm))(q)
+        return stiff, model.mass_matrix(q, prm)
+
+    return jit(matrices)
+
+
+@functools.cache
 def rod_limits(stiffness: float, nodes: int = ROD_NODES) -> dict[str, float]:
     """``h / c_axial`` and ``2 / omega_max`` of the rod's linearization at ``stiffness``."""
-    import jax
     import jax.numpy as jnp
     import scipy.linalg
 
     from vibench._runner import make_case
 
     case = make_case(ROD_CASE, nodes, dict(rod_params(stiffness)))
-    m, prm = case.model, {k: jnp.float64(v) for k, v in case.model_params().items()}
+    prm = {k: jnp.float64(v) for k, v in case.model_params().items()}
     h = prm["length"] / (nodes - 1)
     q = jnp.column_stack([jnp.zeros(nodes), jnp.linspace(0.0, prm["length"], nodes),
                           jnp.zeros(nodes)]).reshape(-1)
-    zero = jnp.zeros_like(q)
-    stiff = np.asarray(jax.hessian(lambda x: -m.lagrangian(x, zero, prm))(q))
-    mass = np.asarray(m.mass_matrix(q, prm))
+    stiff, mass = (np.asarray(a) for a in _rod_matrices(nodes)(q, prm))
     omega2 = scipy.linalg.eigh(stiff, mass, eigvals_only=True)
     return {"h / c_axial": float(h / np.sqrt(prm["EA"] / prm["rhoA"])),
             "2 / omega_max": float(2.0 / np.sqrt(np.max(omega2)))}

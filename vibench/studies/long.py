@@ -3,9 +3,11 @@
 Energy, momentum and volume histories come from these rows.  The rod and the
 seed's stretching tube run at their defaults; the tubes (the supported pipe,
 closed: energy; the cantilever, open: energy balance; the collapsible tube:
-volume) run the ``TUBE`` setup.  A scheme whose declared step budget is below
-a rod's horizon runs that budget (a shorter run); below a tube's, it is left
-out of that tube.
+volume) run the ``TUBE`` setup; on the pipe and the cantilever, whose long
+runs are the ``horizon`` study's, the variational schemes and the other
+families' representatives.  A scheme whose declared step budget is below a
+rod's horizon runs that budget (a shorter run); below a tube's, it is left out
+of that tube.
 """
 
 from __future__ import annotations
@@ -37,20 +39,27 @@ ROTATION_NOTE = (
 
 
 def case_cells(plan: Plan, study: str, case: str, nodes=None, dt=None, steps=None, params=(),
-               truncate: bool = True, frames=None, costly: bool = False) -> list[Cell]:
-    """Every scheme on offer that runs ``case`` at one setup (``steps=None``: the default);
-    on a ``costly`` case, ``plan.take``'s choice."""
+               truncate: bool = True, frames=None, costly: bool = False,
+               where=None) -> list[Cell]:
+    """Every scheme on offer that runs ``case`` at one setup (``steps=None``: the default)
+    and satisfies ``where(scheme)``; on a ``costly`` case, ``plan.take``'s choice."""
     if not plan.has_case(case):
         return []
     inst = plan.case(case, nodes, params)
     want = inst.default_steps if steps is None else steps
     out = []
-    for s in (plan.take if costly else plan.supporting)(case, nodes, params):
+    for s in (plan.take if costly else plan.supporting)(case, nodes, params, where):
         n = budget_steps(s, inst, want) if truncate else want
         if s.within_budget(inst, n):
             out.append(Cell(case, s.name, nodes=nodes, dt=dt, steps=steps if n == want else n,
                             params=tuple(params), study=study, frames=frames))
     return out
+
+
+def _short_run(scheme) -> bool:
+    """The schemes of the pipe's and the cantilever's short runs: the variational ones and
+    each other family's representatives."""
+    return scheme.family == "variational" or scheme.representative
 
 
 def history_blocks(store, case: str, rows: pd.DataFrame) -> list:
@@ -123,9 +132,12 @@ class Long(AbstractStudy):
                 cells += case_cells(plan, self.name, case, nodes=nodes, steps=steps,
                                     truncate=False, costly=True)
             else:
+                # the horizon study runs the symplectic schemes on these tubes 300 to 600
+                # times longer; here every variational scheme and the Runge-Kutta family's
+                # representatives, at one dt
                 cells += case_cells(plan, self.name, case, nodes=nodes, dt=1e-4, steps=steps,
                                     params=TUBE + (("amplitude", 0.05),), truncate=False,
-                                    costly=True)
+                                    costly=True, where=_short_run)
         return cells
 
     def blocks(self, rows, store):
