@@ -359,8 +359,9 @@ def test_the_full_grid_adds_the_baselines_to_the_horizons(monkeypatch):
     plan = make_plan()
     symplectic = {s.name for s in plan.schemes.values() if s.symplectic}
     assert {c.scheme for c in first["default"]} <= symplectic
-    assert {c.case for c in first["default"]} == {"supported-pipe", "cantilever-flutter",
-                                                   "fluid-ring"}
+    assert {c.case for c in first["default"]} == {"supported-pipe", "fluid-ring"}
+    assert {c.case for c in first["full"]} == {"supported-pipe", "fluid-ring",
+                                                "cantilever-flutter"}
     assert {c.scheme for c in first["full"]} - symplectic  # the baselines
     ring = [c for c in first["full"] if c.case == "fluid-ring"]
     assert ring and all(c.steps == math.ceil(100 * 0.07 / c.dt) for c in ring)

@@ -1,7 +1,6 @@
 """Study ``horizon``: energy over 100 periods of each tube's slowest mode.
 
-The supported pipe (``TUBE`` setup, its default flow speed, closed: energy),
-the cantilever below flutter (``TUBE``, 0.8 u_cf, open: energy balance), each
+The supported pipe (``TUBE`` setup, its default flow speed, closed: energy)
 at ``NODES`` nodes over ``PERIODS`` periods of the slowest mode of its own
 linearization at its flow speed (the case's spectrum), and the fluid ring (its
 defaults) over ``PERIODS`` periods of its lowest flexural mode: from the
@@ -14,10 +13,14 @@ is not ok.  Each run saves as many frames as the ``long`` (tubes) and
 executables.
 
 The question is the symplectic schemes' (is their energy error bounded or
-does it drift?), so the default grid runs them; the Runge-Kutta baselines
-cost about 0.5 ms per step on the planar tubes and 1.7 ms on the ring (0.05
-to 0.25 ms for a variational step), 1 to 5 minutes a run over these
-horizons, and run on the full grid (``vibench bench --full``).
+does it drift?), so the default grid runs them.  The full grid (``vibench
+bench --full``) adds the Runge-Kutta baselines, which cost about 0.5 ms per
+step on the planar tubes and 1.7 ms on the ring (0.05 to 0.25 ms for a
+variational step), 1 to 5 minutes a run over these horizons, and the
+cantilever below flutter (``TUBE``, 0.8 u_cf, open: energy balance), whose
+slowest period (1.45 s at 12 nodes) makes its horizon 145 s, 580 000 steps at
+the explicit schemes' step (about 60 s of the default grid's budget for its
+three symplectic runs).
 """
 
 from __future__ import annotations
@@ -90,7 +93,7 @@ def setups(plan: Plan) -> list[tuple[str, tuple, int]]:
     out = []
     if plan.has_case("supported-pipe"):
         out.append(("supported-pipe", TUBE + (("amplitude", 0.05),)))
-    if plan.has_case("cantilever-flutter"):
+    if plan.full and plan.has_case("cantilever-flutter"):
         u = round(CANTILEVER_FACTOR * flutter_speed(NODES), 6)
         out.append(("cantilever-flutter", TUBE + (("amplitude", 0.05), ("u", u))))
     if plan.has_case(RING):
@@ -173,8 +176,8 @@ class Horizon(AbstractStudy):
         "Over a hundred periods of each tube's slowest mode, does each scheme's energy error "
         "stay bounded or drift?")
     description: ClassVar[str] = (
-        "supported pipe, cantilever and fluid ring over 100 slow periods: energy histories "
-        "(the baselines on --full)")
+        "supported pipe and fluid ring over 100 slow periods: energy histories (the "
+        "baselines and the cantilever on --full)")
     order: ClassVar[int] = 25
     histories: ClassVar[bool] = True
 

@@ -132,9 +132,9 @@ class Long(AbstractStudy):
                 cells += case_cells(plan, self.name, case, nodes=nodes, steps=steps,
                                     truncate=False, costly=True)
             else:
-                # the horizon study runs the symplectic schemes on these tubes 300 to 600
-                # times longer; here every variational scheme and the Runge-Kutta family's
-                # representatives, at one dt
+                # the horizon study runs these tubes 300 to 600 times longer (the
+                # cantilever on the full grid); here every variational scheme and the other
+                # families' representatives, at one dt
                 cells += case_cells(plan, self.name, case, nodes=nodes, dt=1e-4, steps=steps,
                                     params=TUBE + (("amplitude", 0.05),), truncate=False,
                                     costly=True, where=_short_run)
