@@ -13,6 +13,7 @@ from vibench import cli
 from vibench._jax import jit
 from vibench._references import cantilever_flutter
 from vibench._runner import Cell, run_cell
+from vibench.conformance import CHECK_FRAMES, smoke_setup
 
 CANTILEVER_OMEGA = np.array([3.51601527, 22.03449156, 61.69721441])
 
@@ -101,8 +102,12 @@ def test_labelled_and_reduced_models_agree():
     assert np.allclose(a_full, a_red, rtol=1e-8, atol=1e-8 * np.max(np.abs(a_red)))
 
 
+@pytest.mark.xdist_group("collapsible-tube")
 def test_collapsible_tube_volume_constraint_held_by_spacetime_vi(drift_converges):
-    row, _ = run_cell(Cell("collapsible-tube", "spacetime-vi", steps=10_000))
+    # the conformance suite's nodes and frames (its executable), the case's own parameters
+    nodes, _ = smoke_setup("collapsible-tube")
+    row, _ = run_cell(Cell("collapsible-tube", "spacetime-vi", nodes=nodes, steps=10_000,
+                           frames=CHECK_FRAMES))
     assert row["status"] == "ok"
     assert row["volume_error"] <= 1e-10
     # the baseline keeps the constraint only through its index-1 form: the drift is its
@@ -111,11 +116,15 @@ def test_collapsible_tube_volume_constraint_held_by_spacetime_vi(drift_converges
     drift_converges("collapsible-tube", "diffrax-tsit5", "volume_error", dt=5e-4, steps=200)
 
 
+@pytest.mark.xdist_group("supported-pipe")
 @pytest.mark.parametrize("scheme", ["spacetime-vi", "symplectic-euler"])
 def test_supported_pipe_energy_bounded(scheme):
-    row, hist = run_cell(Cell("supported-pipe", scheme, nodes=8, dt=1e-4, steps=10_000,
+    # at the conformance suite's nodes and frames: its executables (the parameters are
+    # traced), 101 frames over 10 000 steps
+    nodes, _ = smoke_setup("supported-pipe")
+    row, hist = run_cell(Cell("supported-pipe", scheme, nodes=nodes, dt=1e-4, steps=10_000,
                               params=(("EA", 1e4), ("GA", 1e4), ("rhoI", 1e-3),
-                                      ("amplitude", 0.05))))
+                                      ("amplitude", 0.05)), frames=CHECK_FRAMES))
     assert row["status"] == "ok"
     # dt * omega_max ~ 0.3 here: a few percent of the perturbation energy for the
     # 1st-order scheme, a few 1e-3 for the 2nd-order one; bounded, not drifting
