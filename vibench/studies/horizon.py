@@ -37,6 +37,7 @@ from vibench._runner import Cell, choose_frames
 from vibench._study import AbstractStudy, Plan
 from vibench.studies._common import TUBE, TUBE_NODES, flutter_speed
 from vibench.studies.long import TUBE_STEPS
+from vibench.studies.long_time import energy_measure
 
 PERIODS = 100
 NODES = TUBE_NODES
@@ -120,19 +121,13 @@ def horizon_table(rows: pd.DataFrame) -> pd.DataFrame:
     return rp.present(out.sort_values(["scheme", "dt"], kind="stable"), COLUMNS)
 
 
-def energy_column(rows: pd.DataFrame) -> str:
-    if not rp.has_values(rows, "energy_error") and rp.has_values(rows, "energy_balance_error"):
-        return "energy_balance_error"
-    return "energy_error"
-
-
 def drift_rows(rows: pd.DataFrame, store) -> pd.DataFrame:
     """Per ok run, from its stored history of the energy measure (energy error, or the
     energy balance of an open case): the largest |error|, its least-squares trend over
     the horizon (``vibench._metrics.drift``) and the verdict, bounded or drifting."""
     from vibench import _metrics as mt
 
-    col = energy_column(rows)
+    col = energy_measure(rows)
     ok = rows[rows["status"].astype(object).eq("ok")] if "status" in rows else rows.iloc[0:0]
     found = store.histories(ok["cell_id"].dropna()) if "cell_id" in ok else {}
     out = []
@@ -208,7 +203,7 @@ class Horizon(AbstractStudy):
         blocks: list = [Para(DRIFT_RULE)]
         for case, g in rows.groupby(rows["case"].astype(str), sort=True):
             g = g.reset_index(drop=True)
-            col = energy_column(g)
+            col = energy_measure(g)
             t = (rp.floats(g, "dt") * rp.floats(g, "steps")).max()
             where = f"{case}, {NODES} nodes, t = {rp.fmt_value(t)} ({PERIODS} slow periods)"
             drifts = drift_rows(g, store)
