@@ -81,6 +81,11 @@ def bracket(seen: dict[float, float]) -> tuple[float | None, float | None]:
     return (max(below) if below else None), hi
 
 
+def _chord_zero(seen: dict[float, float], lo: float, hi: float) -> float:
+    """The zero of the chord through the bracket's ends."""
+    return lo - seen[lo] * (hi - lo) / (seen[hi] - seen[lo])
+
+
 def _nearest_zero(seen: dict[float, float], lo: float, hi: float) -> float:
     """The zero inside the bracket of the polynomial (up to quadratic) through the three
     runs nearest the crossing (smallest |s|), or, where it has none there, of the chord
@@ -89,15 +94,15 @@ def _nearest_zero(seen: dict[float, float], lo: float, hi: float) -> float:
 
     near = sorted(seen, key=lambda u: abs(seen[u]))[:3]
     if len(near) >= 2:
-        # centred and scaled on the bracket, so that the fit is well conditioned
+        # the speeds mapped onto [0, 1] over the bracket, so that the fit is well conditioned
         x = (np.asarray(near) - lo) / (hi - lo)
         coef = np.polyfit(x, [seen[u] for u in near], len(near) - 1)
         roots = [lo + float(r.real) * (hi - lo) for r in np.roots(coef)
                  if abs(r.imag) <= 1e-12 and 0.0 < r.real < 1.0]
         if roots:
-            chord = lo - seen[lo] * (hi - lo) / (seen[hi] - seen[lo])
+            chord = _chord_zero(seen, lo, hi)
             return min(roots, key=lambda g: abs(g - chord))
-    return lo - seen[lo] * (hi - lo) / (seen[hi] - seen[lo])
+    return _chord_zero(seen, lo, hi)
 
 
 def next_speeds(seen: dict[float, float], u_c: float, tol: float = U_TOL) -> list[float]:
@@ -167,8 +172,7 @@ def _apparent(scheme: str, dt: float, g: pd.DataFrame, tol: float) -> dict:
         return row | {"note": f"decays at every speed run, up to u={rp.fmt_value(max(seen))}"}
     if lo is None:
         return row | {"note": f"grows at every speed run, down to u={rp.fmt_value(min(seen))}"}
-    s_lo, s_hi = seen[lo], seen[hi]
-    row["u_app"] = lo - s_lo * (hi - lo) / (s_hi - s_lo)
+    row["u_app"] = _chord_zero(seen, lo, hi)
     scale = u_c if math.isfinite(u_c) and u_c != 0 else row["u_app"]
     row["bracket"] = (hi - lo) / scale
     if math.isfinite(u_c) and u_c != 0:
