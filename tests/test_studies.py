@@ -157,6 +157,13 @@ def test_horizon_drift_verdicts_from_the_histories(tmp_path):
     assert table["measure"].eq("energy_balance_error").all()
     assert "`symplectic-euler` (dt = 0.00025) drifting: largest 0.001" in drift_text(
         table.reset_index())
+    # a closed case: the row's own maximum and trend over every frame, no history needed
+    closed = ResultStore(tmp_path / "closed")
+    _add(closed, study="horizon", case="supported-pipe", scheme="spacetime-vi", nodes=12,
+         dt=2.5e-4, steps=400_000, status="ok", energy_error=1e-2, energy_drift=-6e-3)
+    (row,) = drift_rows(closed.table(), closed).to_dict("records")
+    assert (row["measure"], row["largest"], row["trend"], row["verdict"]) == (
+        "energy_error", 1e-2, -6e-3, "drifting")
 
 
 def _flutter_rows():

@@ -121,10 +121,20 @@ def horizon_table(rows: pd.DataFrame) -> pd.DataFrame:
     return rp.present(out.sort_values(["scheme", "dt"], kind="stable"), COLUMNS)
 
 
+def _finite(value) -> float | None:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return None
+    return value if math.isfinite(value) else None
+
+
 def drift_rows(rows: pd.DataFrame, store) -> pd.DataFrame:
-    """Per ok run, from its stored history of the energy measure (energy error, or the
-    energy balance of an open case): the largest |error|, its least-squares trend over
-    the horizon (``vibench._metrics.drift``) and the verdict, bounded or drifting."""
+    """Per ok run, the largest |error| of its energy measure (energy error, or the energy
+    balance of an open case), its least-squares trend over the horizon and the verdict,
+    bounded or drifting.  Both from the row (over every saved frame) where it has them
+    (``energy_error``, ``energy_drift``), else from the stored history (a decimated copy
+    of the frames: the energy balance has no drift column)."""
     from vibench import _metrics as mt
 
     col = energy_measure(rows)
@@ -132,15 +142,19 @@ def drift_rows(rows: pd.DataFrame, store) -> pd.DataFrame:
     found = store.histories(ok["cell_id"].dropna()) if "cell_id" in ok else {}
     out = []
     for r in ok.sort_values("scheme", kind="stable").to_dict("records"):
-        hist = found.get(r.get("cell_id"))
-        if hist is None or col not in hist or "t" not in hist:
-            continue
-        t, err = rp.floats(hist, "t").to_numpy(), rp.floats(hist, col).to_numpy()
-        keep = [math.isfinite(x) for x in err]
-        t, err = t[keep], err[keep]
-        if len(err) < 2:
-            continue
-        largest, trend = mt.max_abs(err), mt.drift(t, err)
+        largest = _finite(r.get(col))
+        trend = _finite(r.get("energy_drift")) if col == "energy_error" else None
+        if largest is None or trend is None:
+            hist = found.get(r.get("cell_id"))
+            if hist is None or col not in hist or "t" not in hist:
+                continue
+            t, err = rp.floats(hist, "t").to_numpy(), rp.floats(hist, col).to_numpy()
+            keep = [math.isfinite(x) for x in err]
+            t, err = t[keep], err[keep]
+            if len(err) < 2:
+                continue
+            largest = mt.max_abs(err) if largest is None else largest
+            trend = mt.drift(t, err) if trend is None else trend
         kind = "drifting" if largest > 0 and abs(trend) >= DRIFTING * largest else "bounded"
         out.append({"scheme": r["scheme"], "dt": r["dt"], "measure": col, "largest": largest,
                     "trend": trend, "verdict": kind})
@@ -160,7 +174,8 @@ def drift_text(table: pd.DataFrame) -> str:
 DRIFT_RULE = (
     "A run is called drifting where the least-squares trend of its energy error over the "
     f"horizon (slope times horizon) is at least {DRIFTING} of its largest |error|, bounded "
-    "otherwise; both from the saved frames of its history.")
+    "otherwise: over every saved frame (the row's energy_error and energy_drift), or for "
+    "the energy balance from the stored history.")
 
 
 @final
