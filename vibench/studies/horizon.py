@@ -63,23 +63,30 @@ def slowest_period(case) -> float:
 def ring_period(nodes: int) -> float:
     """The lowest flexural period of the dry ring about its circle, the fluid's mass in
     the wall's (``rhoA = 1``), flow and spin off: the linearization's lowest nonzero
-    frequency (the six rigid modes left out)."""
+    frequency (the six rigid modes left out).  Kept on disk by the code of the case and
+    the model (``vibench._runner.stored_arrays``), as the tubes' spectra are."""
     import numpy as np
 
-    from vibench._runner import make_case
+    from vibench._provenance import code_version
+    from vibench._runner import make_case, stored_arrays
     from vibench._stability import GROWTH_TOL, FlowSpectrum, LocalChart
     from vibench.models.tube3d import SpatialTube
 
     case = make_case(RING, nodes, {"amplitude": 0.0})
     prm = {**case.model_params(), "u": 0.0, "rhoA": 1.0}
-    dry = SpatialTube(nodes, "ring", fluid=False)
-    quat, r = case._shape()
-    zero = np.zeros((nodes, 3))
-    q_star, _ = dry.state(quat, r, zero, zero, prm)
-    chart = LocalChart(dry, q_star)
-    ev = FlowSpectrum(chart, prm, np.zeros(chart.n_dof)).eigenvalues(0.0)
-    omega = np.sort(ev.imag[ev.imag > 1e3 * GROWTH_TOL * np.max(np.abs(ev))])
-    return float(2.0 * math.pi / omega[0])
+
+    def compute():
+        dry = SpatialTube(nodes, "ring", fluid=False)
+        quat, r = case._shape()
+        zero = np.zeros((nodes, 3))
+        q_star, _ = dry.state(quat, r, zero, zero, prm)
+        chart = LocalChart(dry, q_star)
+        ev = FlowSpectrum(chart, prm, np.zeros(chart.n_dof)).eigenvalues(0.0)
+        omega = np.sort(ev.imag[ev.imag > 1e3 * GROWTH_TOL * np.max(np.abs(ev))])
+        return {"period": 2.0 * math.pi / omega[0]}
+
+    code = code_version(type(case), SpatialTube)
+    return float(stored_arrays("ring-period", code, [nodes], compute)["period"])
 
 
 def _periods(plan: Plan, case: str, params) -> float:
@@ -99,12 +106,12 @@ def setups(plan: Plan) -> list[tuple[str, tuple, int]]:
         out.append(("cantilever-flutter", TUBE + (("amplitude", 0.05), ("u", u))))
     if plan.has_case(RING):
         out.append((RING, ()))
-    frames = []
+    setups = []
     for case, params in out:
         inst = plan.case(case, NODES, params)
         steps = inst.default_steps if case == RING else TUBE_STEPS
-        frames.append(choose_frames(steps, inst.model.n_dof))
-    return [(case, params, f) for (case, params), f in zip(out, frames, strict=True)]
+        setups.append((case, params, choose_frames(steps, inst.model.n_dof)))
+    return setups
 
 
 def largest_stable(cell_at, dts=DTS):
