@@ -101,10 +101,13 @@ def _new_figure(ncols: int = 1, width: float = 7.0, height: float = 4.2):
     return fig, list(axes)
 
 
-def _legend(ax) -> None:
-    # Outside the axes on the right, so the legend never hides data points.
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+def _legend(ax, source=None) -> None:
+    # Outside the axes on the right, so the legend never hides data points; ``source``:
+    # the axes whose labelled series it lists (default ``ax``'s own).
+    handles, labels = (source or ax).get_legend_handles_labels()
+    if handles:
+        ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                  fontsize="small", frameon=False)
 
 
 def _note(ax, text: str) -> None:
@@ -589,10 +592,7 @@ def apparent_speed_chart(app: pd.DataFrame, title: str | None = None,
             ax.set_xlim((span.min() / 2, span.max() * 2) if len(span) else (1e-4, 1e-1))
     left.set_ylabel("apparent u_cf")
     right.set_ylabel("|apparent u_cf / linear theory - 1|")
-    handles, labels = left.get_legend_handles_labels()
-    if handles:
-        right.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0),
-                     fontsize="small", frameon=False)
+    _legend(right, source=left)
     return _finish(fig, [left, right], title)
 
 
