@@ -283,7 +283,7 @@ class Flutter(AbstractStudy):
             return []
         nodes = 6 if plan.quick else TUBE_NODES
         u_c = flutter_speed(nodes)
-        # the quick grid (a smoke test): one rung, the first bracket only
+        # the quick grid (a smoke test): one rung, the first round only
         dts, horizon, rounds = (DTS[:1], 0.1, 1) if plan.quick else (DTS, HORIZON, ROUNDS)
         case = plan.case(CASE, nodes, TUBE)
         out = []
