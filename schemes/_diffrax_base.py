@@ -7,13 +7,17 @@ omega) / 2``), so nothing the baseline does not conserve by itself is
 projected back: the constraint residual and the quaternions' norm drift.  Fixed
 steps by default; adaptive (PID controller) when ``rtol``/``atol`` are given.
 ``throw=False``: a solver failure is data (``sol.result``), not an exception.
+The step-size controller is wrapped (``_Tracking``) so that the extremes over
+every accepted step are accumulated inside diffrax's loop, in its state.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import ClassVar
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -21,6 +25,7 @@ import numpy as np
 from vibench import Trajectory
 from vibench._compiled import compiled, timed
 from vibench._interfaces import AbstractCase, AbstractScheme
+from vibench._loops import extremes_init, extremes_out, extremes_update, step_measures
 
 MAX_STEPS = 2**31 - 1  # unbounded: ForwardMode runs a plain while_loop
 
@@ -61,25 +66,37 @@ class DiffraxScheme(AbstractScheme):
 
         def run(prm, q0, v0, dt, steps, tols):
             # the tolerances are traced: a ladder of them shares one executable
-            controller = (diffrax.PIDController(rtol=tols[0], atol=tols[1]) if adaptive
-                          else diffrax.ConstantStepSize())
+            inner = (diffrax.PIDController(rtol=tols[0], atol=tols[1]) if adaptive
+                     else diffrax.ConstantStepSize())
+            measure = step_measures(model, prm)
+
+            def at(y):  # (q, v, work)
+                return measure(y[0], y[1], model.momentum(y[0], y[1], prm), y[2])
+
+            controller = (inner if not fold else
+                          _TrackingAdaptive(inner, at, inner.rtol, inner.atol, inner.norm)
+                          if adaptive else _Tracking(inner, at))
             t1 = dt * steps.astype(dt.dtype)
             ts = jnp.linspace(0.0, t1, frames)
             sol = diffrax.diffeqsolve(
                 term, solver, t0=0.0, t1=t1, dt0=dt, y0=(q0, v0, jnp.zeros(())), args=prm,
-                saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
+                saveat=diffrax.SaveAt(ts=ts, controller_state=fold),
+                stepsize_controller=controller,
                 max_steps=cap, adjoint=diffrax.ForwardMode(), throw=False,
             )
             qs, vs, ws = sol.ys
             ps = jax.vmap(model.momentum, in_axes=(0, 0, None))(qs, vs, prm)
-            return sol.ts, qs, ps, ws, sol.result._value, sol.stats["num_steps"], sol.stats.get(
-                "num_rejected_steps", jnp.asarray(0))
+            return (sol.ts, qs, ps, ws, sol.result._value, sol.stats["num_steps"],
+                    sol.stats.get("num_rejected_steps", jnp.asarray(0)),
+                    extremes_out(sol.controller_state[1]) if fold else None)
 
+        # extremes over every accepted step, unless the frames are every step (fixed steps)
+        fold = adaptive or frames - 1 < steps
         tols = jnp.asarray([rtol or 0.0, atol or 0.0], jnp.float64)
         args = (prm, q0, v0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps), tols)
-        key = (type(self).__name__, model.static_key(), frames, adaptive, cap)
+        key = (type(self).__name__, model.static_key(), frames, adaptive, cap, fold)
         exe, compile_s = compiled(key, lambda: run, args)
-        (ts, qs, ps, ws, result, nsteps, nrej), wall = timed(exe, args, repeats)
+        (ts, qs, ps, ws, result, nsteps, nrej, extremes), wall = timed(exe, args, repeats)
         qs, ps = np.asarray(qs), np.asarray(ps)
         status, reason, failed = "ok", None, None
         finite = np.all(np.isfinite(qs), axis=1) & np.all(np.isfinite(ps), axis=1)
@@ -97,7 +114,41 @@ class DiffraxScheme(AbstractScheme):
             stats={"newton_iterations": None, "num_steps": nsteps,
                    "rhs_evals": nsteps * self.stages, "rejected_steps": int(nrej)},
             work=None if model.closed else np.asarray(ws),
+            extremes=None if extremes is None else jax.tree_util.tree_map(
+                lambda x: float(np.asarray(x)), extremes),
         )
+
+
+class _Tracking(diffrax.AbstractStepSizeController):
+    """A step-size controller that also folds every accepted step's state into the
+    extremes accumulator (``vibench._loops``), carried in its own state."""
+
+    inner: diffrax.AbstractStepSizeController
+    measure: Callable = eqx.field(static=True)
+
+    def wrap(self, direction):
+        return eqx.tree_at(lambda c: c.inner, self, self.inner.wrap(direction))
+
+    def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
+        tnext, state = self.inner.init(terms, t0, t1, y0, dt0, args, func, error_order)
+        return tnext, (state, extremes_init(self.measure(y0)))
+
+    def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order,
+                        controller_state):
+        state, acc = controller_state
+        keep, tprev, tnext, jump, state, result = self.inner.adapt_step_size(
+            t0, t1, y0, y1_candidate, args, y_error, error_order, state)
+        acc = extremes_update(acc, self.measure(y1_candidate), keep)
+        return keep, tprev, tnext, jump, (state, acc), result
+
+
+class _TrackingAdaptive(_Tracking, diffrax.AbstractAdaptiveStepSizeController):
+    """``_Tracking`` of an adaptive controller: diffrax hands its tolerances on to an
+    implicit solver's root finder only when the controller is adaptive."""
+
+    rtol: jax.Array
+    atol: jax.Array
+    norm: Callable = eqx.field(static=True)
 
 
 def _result_message(code: int) -> str:

@@ -30,7 +30,7 @@ import numpy as np
 from vibench import Trajectory
 from vibench._compiled import compiled, timed
 from vibench._interfaces import AbstractCase, AbstractModel, AbstractScheme
-from vibench._loops import NOT_FINITE, SOLVE_FAILED, frame_loop
+from vibench._loops import NOT_FINITE, SOLVE_FAILED, frame_loop, step_measures
 from vibench._newton import newton_solve
 from vibench._structured import chord_newton, empty_factors
 
@@ -170,14 +170,21 @@ class VariationalScheme(AbstractScheme):
         def run(prm, q0, v0, dt, steps):
             step, start = self._step(model, prm, dt)
             state0 = start(q0, model.momentum(q0, v0, prm), v0)
-            saved, ks, its, bad, code = frame_loop(step, state0, steps, frames,
-                                                   save=lambda s: s[:3])
-            return saved, ks, its, bad, code
+            base = step_measures(model, prm)
 
+            def measure(s):  # (q, p, work): the energy at the velocity of (q, p)
+                return base(s[0], model.velocity(s[0], s[1], prm), s[1], s[2])
+
+            return frame_loop(step, state0, steps, frames, save=lambda s: s[:3],
+                              measure=measure if fold else None)
+
+        # extremes over every step where the frames are not every step (the loop then
+        # evaluates the energy, and its velocity, at each step: a mass-matrix solve on a tube)
+        fold = frames - 1 < steps
         args = (prm, q0, v0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps))
-        key = (type(self).__name__, model.static_key(), frames)
+        key = (type(self).__name__, model.static_key(), frames, fold)
         exe, compile_s = compiled(key, lambda: run, args)
-        ((qs, ps, ws), ks, its, bad, code), wall = timed(exe, args, repeats)
+        ((qs, ps, ws), ks, its, bad, code, extremes), wall = timed(exe, args, repeats)
         bad, code = int(bad), int(code)
         status, reason, failed = "ok", None, None
         if code == NOT_FINITE:
@@ -194,4 +201,9 @@ class VariationalScheme(AbstractScheme):
                    "jacobian_updates": updates / max(taken, 1), "num_steps": taken,
                    "rhs_evals": None},
             work=None if model.closed else np.asarray(ws),
+            extremes=None if extremes is None else _numpy(extremes),
         )
+
+
+def _numpy(tree):
+    return jax.tree_util.tree_map(lambda x: float(np.asarray(x)), tree)

@@ -98,6 +98,12 @@ class Trajectory:
     #: 'maps': {'linear': (frames, d), 'angular': (frames, ...)}, 'scale': {same
     #: keys: (frames,)}}; None: the runner evaluates the case's model on (q, p)
     invariants: dict | None = None
+    #: extremes over every step, accumulated inside the compiled loop (see
+    #: ``vibench._loops.extremes_out``) where the saved frames are not every step:
+    #: {'energy': max |E - E(0)|, 'balance': max |E - W - E(0)|, 'volume': max |g|,
+    #: 'rotation': ..., 'maps': {'linear': max |P - P(0)|, ...}}, the keys the model
+    #: has; None: the frames are every step (or the scheme does not report them)
+    extremes: dict | None = None
 
 
 class AbstractModel(abc.ABC):

@@ -4,6 +4,11 @@ Frames are saved at ``frames`` evenly spaced step indices; the steps between
 two frames run in a ``while_loop`` whose trip count is traced, so changing dt
 or the number of steps does not recompile.  The loop stops stepping at the
 first non-finite state or failed implicit solve and records where.
+
+``step_measures`` and the ``extremes_*`` functions accumulate, inside a compiled
+loop, the extremes over every step of the quantities a row reports as maxima
+(``Trajectory.extremes``): a run saves frames, and a maximum over frames misses
+what happens between them.
 """
 
 from __future__ import annotations
@@ -17,12 +22,71 @@ import jax.numpy as jnp
 OK, NOT_FINITE, SOLVE_FAILED = 0, 1, 2
 
 
+def step_measures(model, prm) -> Callable:
+    """``(q, v, p, work) -> (deviations, magnitudes)`` of one state of ``model``.
+
+    Deviations are taken from their initial values (the energy, the energy less
+    the forces' work on an open model, each momentum map on a free one);
+    magnitudes are taken as they are (the constraint residual, the rotations'
+    unit-norm drift).  The same quantities, per frame, as the runner's diagnostics.
+    """
+
+    def measure(q, v, p, work):
+        energy = model.energy(q, v, prm)
+        dev = {"energy": energy}
+        if not model.closed:
+            dev["balance"] = energy - work
+        if model.free:
+            for key, val in model.momentum_maps(q, p, prm).items():
+                dev[f"maps_{key}"] = jnp.atleast_1d(val)
+        mag = {}
+        g = model.constraints(q, prm)
+        if g is not None:
+            mag["volume"] = jnp.max(jnp.abs(g))
+        rot = model.rotation_drift(q)
+        if rot is not None:
+            mag["rotation"] = rot
+        return dev, mag
+
+    return measure
+
+
+def extremes_init(measured):
+    """The accumulator at the initial state: its values, zero deviation so far."""
+    dev, mag = measured
+    return (dev, {k: jnp.zeros(()) for k in dev}, {k: jnp.abs(v) for k, v in mag.items()})
+
+
+def extremes_update(acc, measured, keep=True):
+    """Fold one more state (``keep``: whether it counts, e.g. an accepted step)."""
+    dev0, dev_max, mag_max = acc
+    dev, mag = measured
+    dev_max = {k: jnp.where(keep, jnp.maximum(dev_max[k], jnp.linalg.norm(
+        jnp.atleast_1d(dev[k] - dev0[k]))), dev_max[k]) for k in dev_max}
+    mag_max = {k: jnp.where(keep, jnp.maximum(mag_max[k], jnp.abs(mag[k])), mag_max[k])
+               for k in mag_max}
+    return dev0, dev_max, mag_max
+
+
+def extremes_out(acc) -> dict:
+    """``{'energy': max |E - E(0)|, 'balance': ..., 'volume': max |g|, 'rotation': ...,
+    'maps': {'linear': max |P - P(0)|, ...}}`` over every state folded in."""
+    _, dev_max, mag_max = acc
+    out = {k: v for k, v in dev_max.items() if not k.startswith("maps_")}
+    out.update(mag_max)
+    maps = {k[5:]: v for k, v in dev_max.items() if k.startswith("maps_")}
+    if maps:
+        out["maps"] = maps
+    return out
+
+
 def frame_loop(
     step: Callable,
     state0,
     steps: jax.Array,
     frames: int,
     save: Callable = lambda state: state,
+    measure: Callable | None = None,
 ):
     """Advance ``state0`` by ``steps`` calls of ``step``.
 
@@ -30,8 +94,11 @@ def frame_loop(
     of shape (2,) (Newton iterations, Jacobian updates) summed over the steps.  Returns the saved
     part ``save(state)`` of the states (leading axis ``frames``), the step
     index of each frame, the total iteration count, the failing step (-1 if
-    none) and the failure code.  Only the saved part is tested for finiteness.
+    none), the failure code and the extremes over every step (``extremes_out``;
+    None without ``measure``, a function of the saved part as ``step_measures``'s
+    result of it).  Only the saved part is tested for finiteness.
     """
+    fold = measure is not None
 
     def advance(carry, f):
         target = (f * steps) // (frames - 1)
@@ -40,18 +107,21 @@ def frame_loop(
             return (c[1] < target) & (c[3] < 0)
 
         def body(c):
-            state, k, its, bad, code = c
+            state, k, its, bad, code, acc = c
             new, it, conv = step(state)
             finite = jnp.all(jnp.asarray(
                 [jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(save(new))]))
             fail = ~finite | ~conv
             code = jnp.where(fail & (bad < 0), jnp.where(finite, SOLVE_FAILED, NOT_FINITE), code)
             bad = jnp.where(fail & (bad < 0), k + 1, bad)
-            return new, k + 1, its + it, bad, code
+            if fold:
+                acc = extremes_update(acc, measure(save(new)))
+            return new, k + 1, its + it, bad, code, acc
 
         carry = jax.lax.while_loop(cond, body, carry)
         return carry, (save(carry[0]), carry[1])
 
-    init = (state0, jnp.asarray(0), jnp.zeros(2, int), jnp.asarray(-1), jnp.asarray(OK))
-    (_, _, its, bad, code), (saved, ks) = jax.lax.scan(advance, init, jnp.arange(frames))
-    return saved, ks, its, bad, code
+    acc = extremes_init(measure(save(state0))) if fold else None
+    init = (state0, jnp.asarray(0), jnp.zeros(2, int), jnp.asarray(-1), jnp.asarray(OK), acc)
+    (_, _, its, bad, code, acc), (saved, ks) = jax.lax.scan(advance, init, jnp.arange(frames))
+    return saved, ks, its, bad, code, None if acc is None else extremes_out(acc)

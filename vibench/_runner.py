@@ -196,6 +196,15 @@ def diagnostics(case: AbstractCase, traj: Trajectory,
     scale = abs(energy[0]) if scale is None else scale
     if dt is None:
         dt = float(traj.t[1] - traj.t[0]) if len(traj.t) > 1 else 1.0
+    # maxima over every step where the scheme accumulated them in its loop, else (and
+    # never below) over the saved frames; drift and oscillation from the frames, evenly
+    # spaced in time as a least-squares slope in time wants
+    ext = traj.extremes or {}
+
+    def peak(frames_max, key, scale_=1.0):
+        every = ext.get(key)
+        return frames_max if every is None else max(frames_max, every / scale_)
+
     if "energy" in case.diagnostics:
         err = mt.relative_change(energy, scale)
         grown = np.nonzero(~(np.abs(err) <= ENERGY_BLOWUP))[0] if case.model.closed else []
@@ -204,7 +213,8 @@ def diagnostics(case: AbstractCase, traj: Trajectory,
                            f"energy changed by more than {ENERGY_BLOWUP:g} x its scale", dt)
             return {}, pd.DataFrame(hist).iloc[_decimate(len(traj.t))]
         hist["energy_error"] = err
-        row.update(energy_error=mt.max_abs(err), energy_drift=mt.drift(traj.t, err),
+        row.update(energy_error=peak(mt.max_abs(err), "energy", scale),
+                   energy_drift=mt.drift(traj.t, err),
                    energy_oscillation=mt.oscillation(traj.t, err))
     if "energy_balance" in case.diagnostics and traj.work is not None:
         res = (energy - energy[0] - traj.work) / scale
@@ -214,13 +224,13 @@ def diagnostics(case: AbstractCase, traj: Trajectory,
                            " x its scale", dt)
             return {}, pd.DataFrame(hist).iloc[_decimate(len(traj.t))]
         hist["energy_balance_error"] = res
-        row["energy_balance_error"] = mt.max_abs(res)
+        row["energy_balance_error"] = peak(mt.max_abs(res), "balance", scale)
     if "volume" in case.diagnostics and "volume" in inv:
         hist["volume_error"] = inv["volume"]
-        row["volume_error"] = mt.max_abs(inv["volume"])
+        row["volume_error"] = peak(mt.max_abs(inv["volume"]), "volume")
     if "rotation" in inv:
         hist["rotation_drift"] = inv["rotation"]
-        row["rotation_drift"] = mt.max_abs(inv["rotation"])
+        row["rotation_drift"] = peak(mt.max_abs(inv["rotation"]), "rotation")
     if "momentum" in case.diagnostics:
         for key, col in (("linear", "momentum_error"), ("angular", "angular_momentum_error"),
                          ("fluid", "fluid_momentum_error")):
@@ -229,7 +239,9 @@ def diagnostics(case: AbstractCase, traj: Trajectory,
             values = inv["maps"][key]
             scale = mt.momentum_scale(values[0], float(inv["scale"][key][0]))
             hist[col] = mt.vector_error(values, scale)
-            row[col] = mt.max_abs(hist[col])
+            every = ext.get("maps", {}).get(key)
+            row[col] = mt.max_abs(hist[col]) if every is None else max(
+                mt.max_abs(hist[col]), every / scale)
     return row, pd.DataFrame(hist).iloc[_decimate(len(traj.t))]
 
 

@@ -31,18 +31,23 @@ COLUMNS: dict[str, str] = {
     "wall_time_s": "run time without compilation (minimum over repeats)",
     "compile_time_s": "tracing + compilation time of the first call",
     "repeats": "number of timed runs behind wall_time_s",
-    "energy_error": "max_t |E(t) - E(0)| / E_s (closed systems); E_s, the energy scale: "
+    "energy_error": "max_t |E(t) - E(0)| / E_s (closed systems), max_t over every step (taken "
+                    "inside the compiled loop; over saved frames for a scheme that does "
+                    "not report per-step extremes), as every max_t column; E_s, the "
+                    "energy scale: "
                     "|E(0)| for a rod, and for a case with flow, circulation or gravity "
                     "the kinetic plus elastic energy of its initial perturbation with "
                     "those switched off (AbstractCase.energy_scale), positive definite",
-    "energy_drift": "least-squares slope of the relative energy error, times the horizon",
+    "energy_drift": "least-squares slope of the relative energy error, times the horizon "
+                    "(over the saved frames, evenly spaced in time)",
     "energy_oscillation": "spread of the relative energy error left after removing the drift",
     "energy_balance_error": "max_t |E(t) - E(0) - int P dt| / E_s (open systems)",
     "momentum_error": "max_t |P(t) - P(0)| / scale, linear momentum (free systems)",
     "angular_momentum_error": "max_t |J(t) - J(0)| / scale, angular momentum (free systems)",
     "fluid_momentum_error": "max_t |P_f(t) - P_f(0)| / scale, the fluid's momentum sum p_psi "
                             "(closed loops of fluid)",
-    "volume_error": "volume / constraint residual (fluid models with a volume constraint)",
+    "volume_error": "max_t max |g(q)|, the volume / constraint residual (fluid models with a "
+                    "volume constraint)",
     "rotation_drift": "max_t max_i | |quaternion_i| - 1 | (models with rotations)",
     "error_vs_reference": "max-norm error of the final configuration against a reference run",
     "position_error": "the same over the positions and fluid labels only",

@@ -22,7 +22,7 @@ import pandas as pd
 from vibench import _report as rp
 from vibench import _verdict as verdict
 from vibench._report import Heading, Image, Para, Table
-from vibench._runner import Cell
+from vibench._runner import Cell, choose_frames
 from vibench._study import AbstractStudy, Plan
 from vibench.studies._common import TUBE, TUBE_NODES, flutter_speed, quick_rod
 
@@ -55,8 +55,9 @@ STABILITY_BOUND = verdict.STABILITY_BOUND
 #: an adaptive run takes at most this many times the steps of the finest fixed rung
 #: (the same budget for both kinds of run)
 ADAPTIVE_FACTOR = 2
-#: saved frames of every run: the energy measure is their maximum (as many as the
-#: flutter study's, so that the cantilever's runs share one executable per scheme)
+#: saved frames of a run whose every step the frame budget cannot hold, or whose model
+#: has a cheap velocity (``every_step``): its maxima are taken over every step inside
+#: the loop (as many as the flutter study's, so that the runs share one executable)
 FRAMES = 201
 EQUIVALENCE_NOTE = (
     "Where two schemes coincide: on the free rods (a separable Lagrangian) "
@@ -170,8 +171,26 @@ def ladder(plan: Plan, study: str, case: str, nodes: int, params, t_final: float
             steps = int(round(t_final / dt))
             if s.within_budget(inst, steps):
                 out.append(Cell(case, s.name, nodes=nodes, dt=dt, steps=steps, params=params,
-                                reference=True, frames=frames, study=study))
+                                reference=True, frames=every_step(steps, inst, frames),
+                                study=study))
     return out
+
+
+def every_step(steps: int, case, frames: int) -> int:
+    """Every step as a frame where the frame budget holds them, else ``frames``.
+
+    Saved at every step, a run's maxima are over every step without the per-step
+    energy evaluation its loop otherwise makes (``vibench._loops``), whose cost (a
+    mass-matrix solve per step where the model has no cheaper velocity, as the tubes)
+    would enter the timed wall time of a scheme whose step is cheap; beyond the budget
+    (or for a model with its own velocity, a rod's diagonal mass) the loop takes them.
+    """
+    from vibench._interfaces import AbstractModel
+
+    if type(case.model).velocity is not AbstractModel.velocity:
+        return frames  # the model's own (cheap) velocity: the loop's extremes cost little
+    every = steps + 1
+    return every if every == choose_frames(steps, case.model.n_dof) else frames
 
 
 def tolerances(plan: Plan, study: str, case: str, nodes: int, params, t_final: float, tols,
