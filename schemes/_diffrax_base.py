@@ -64,7 +64,7 @@ class DiffraxScheme(AbstractScheme):
         term = diffrax.ODETerm(jax.jit(field))
         cap = MAX_STEPS if max_steps is None or not adaptive else int(max_steps)
 
-        def run(prm, q0, v0, dt, steps, tols):
+        def run(prm, q0, v0, dt, steps, tols, fold):
             # the tolerances are traced: a ladder of them shares one executable
             inner = (diffrax.PIDController(rtol=tols[0], atol=tols[1]) if adaptive
                      else diffrax.ConstantStepSize())
@@ -73,14 +73,14 @@ class DiffraxScheme(AbstractScheme):
             def at(y):  # (q, v, work)
                 return measure(y[0], y[1], model.momentum(y[0], y[1], prm), y[2])
 
-            controller = (inner if not fold else
-                          _TrackingAdaptive(inner, at, inner.rtol, inner.atol, inner.norm)
-                          if adaptive else _Tracking(inner, at))
+            controller = (_TrackingAdaptive(inner=inner, measure=at, fold=fold, rtol=inner.rtol,
+                                            atol=inner.atol, norm=inner.norm)
+                          if adaptive else _Tracking(inner=inner, measure=at, fold=fold))
             t1 = dt * steps.astype(dt.dtype)
             ts = jnp.linspace(0.0, t1, frames)
             sol = diffrax.diffeqsolve(
                 term, solver, t0=0.0, t1=t1, dt0=dt, y0=(q0, v0, jnp.zeros(())), args=prm,
-                saveat=diffrax.SaveAt(ts=ts, controller_state=fold),
+                saveat=diffrax.SaveAt(ts=ts, controller_state=True),
                 stepsize_controller=controller,
                 max_steps=cap, adjoint=diffrax.ForwardMode(), throw=False,
             )
@@ -88,13 +88,15 @@ class DiffraxScheme(AbstractScheme):
             ps = jax.vmap(model.momentum, in_axes=(0, 0, None))(qs, vs, prm)
             return (sol.ts, qs, ps, ws, sol.result._value, sol.stats["num_steps"],
                     sol.stats.get("num_rejected_steps", jnp.asarray(0)),
-                    extremes_out(sol.controller_state[1]) if fold else None)
+                    extremes_out(sol.controller_state[1]))
 
-        # extremes over every accepted step, unless the frames are every step (fixed steps)
+        # extremes over every accepted step, unless the frames are every step (fixed steps);
+        # traced, so that a ladder of step counts shares one executable
         fold = adaptive or frames - 1 < steps
         tols = jnp.asarray([rtol or 0.0, atol or 0.0], jnp.float64)
-        args = (prm, q0, v0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps), tols)
-        key = (type(self).__name__, model.static_key(), frames, adaptive, cap, fold)
+        args = (prm, q0, v0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps), tols,
+                jnp.asarray(fold))
+        key = (type(self).__name__, model.static_key(), frames, adaptive, cap)
         exe, compile_s = compiled(key, lambda: run, args)
         (ts, qs, ps, ws, result, nsteps, nrej, extremes), wall = timed(exe, args, repeats)
         qs, ps = np.asarray(qs), np.asarray(ps)
@@ -114,8 +116,8 @@ class DiffraxScheme(AbstractScheme):
             stats={"newton_iterations": None, "num_steps": nsteps,
                    "rhs_evals": nsteps * self.stages, "rejected_steps": int(nrej)},
             work=None if model.closed else np.asarray(ws),
-            extremes=None if extremes is None else jax.tree_util.tree_map(
-                lambda x: float(np.asarray(x)), extremes),
+            extremes=jax.tree_util.tree_map(lambda x: float(np.asarray(x)), extremes)
+            if fold else None,
         )
 
 
@@ -125,6 +127,8 @@ class _Tracking(diffrax.AbstractStepSizeController):
 
     inner: diffrax.AbstractStepSizeController
     measure: Callable = eqx.field(static=True)
+    #: traced: whether to fold (off where the frames are every step, in one executable)
+    fold: jax.Array
 
     def wrap(self, direction):
         return eqx.tree_at(lambda c: c.inner, self, self.inner.wrap(direction))
@@ -138,7 +142,9 @@ class _Tracking(diffrax.AbstractStepSizeController):
         state, acc = controller_state
         keep, tprev, tnext, jump, state, result = self.inner.adapt_step_size(
             t0, t1, y0, y1_candidate, args, y_error, error_order, state)
-        acc = extremes_update(acc, self.measure(y1_candidate), keep)
+        acc = jax.lax.cond(self.fold & keep,
+                           lambda a: extremes_update(a, self.measure(y1_candidate)),
+                           lambda a: a, acc)
         return keep, tprev, tnext, jump, (state, acc), result
 
 

@@ -167,7 +167,7 @@ class VariationalScheme(AbstractScheme):
         prm = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in case.model_params().items()}
         q0, v0 = (jnp.asarray(a, dtype=jnp.float64) for a in case.initial_state())
 
-        def run(prm, q0, v0, dt, steps):
+        def run(prm, q0, v0, dt, steps, fold):
             step, start = self._step(model, prm, dt)
             state0 = start(q0, model.momentum(q0, v0, prm), v0)
             base = step_measures(model, prm)
@@ -176,13 +176,15 @@ class VariationalScheme(AbstractScheme):
                 return base(s[0], model.velocity(s[0], s[1], prm), s[1], s[2])
 
             return frame_loop(step, state0, steps, frames, save=lambda s: s[:3],
-                              measure=measure if fold else None)
+                              measure=measure, fold=fold)
 
         # extremes over every step where the frames are not every step (the loop then
-        # evaluates the energy, and its velocity, at each step: a mass-matrix solve on a tube)
+        # evaluates the energy, and its velocity, at each step: a mass-matrix solve on a
+        # tube); traced, so that a ladder of step counts shares one executable
         fold = frames - 1 < steps
-        args = (prm, q0, v0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps))
-        key = (type(self).__name__, model.static_key(), frames, fold)
+        args = (prm, q0, v0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps),
+                jnp.asarray(fold))
+        key = (type(self).__name__, model.static_key(), frames)
         exe, compile_s = compiled(key, lambda: run, args)
         ((qs, ps, ws), ks, its, bad, code, extremes), wall = timed(exe, args, repeats)
         bad, code = int(bad), int(code)
@@ -201,7 +203,7 @@ class VariationalScheme(AbstractScheme):
                    "jacobian_updates": updates / max(taken, 1), "num_steps": taken,
                    "rhs_evals": None},
             work=None if model.closed else np.asarray(ws),
-            extremes=None if extremes is None else _numpy(extremes),
+            extremes=_numpy(extremes) if fold else None,
         )
 
 

@@ -34,15 +34,20 @@ def _pair(case, scheme, steps, dt=None, columns=()):
 
 
 @pytest.mark.xdist_group("collapsible-tube")
-@pytest.mark.parametrize("scheme", ["spacetime-vi", "diffrax-tsit5"])
-def test_a_run_reports_the_maxima_of_every_step(scheme):
+@pytest.mark.parametrize(("scheme", "oscillating"), [
+    ("spacetime-vi", "energy_balance_error"),
+    ("diffrax-tsit5", "volume_error"),
+])
+def test_a_run_reports_the_maxima_of_every_step(scheme, oscillating):
     # an open, constrained tube: the energy balance and the volume residual; diffrax's
     # extremes come from its wrapped step-size controller, the variational ones from
     # the frame loop
     row, hist = _pair("collapsible-tube", scheme, 3000,
                       columns=("energy_balance_error", "volume_error"))
-    # the frames alone miss the peak: the accumulation is what finds it
-    assert np.max(np.abs(hist["energy_balance_error"])) < row["energy_balance_error"]
+    # where the quantity oscillates (the variational scheme's bounded energy balance,
+    # the baseline's round-off volume residual; the baseline's balance drifts and
+    # peaks at the last frame) the frames alone miss the peak: the accumulation finds it
+    assert np.max(np.abs(hist[oscillating])) < row[oscillating]
 
 
 def test_a_rejected_step_is_not_folded_in():

@@ -25,6 +25,9 @@ from vibench._structured import (
     solve,
     solve_linear,
 )
+from vibench.conformance import CHECK_FRAMES, smoke_setup
+
+EPS = float(np.finfo(float).eps)
 
 MODELS = [
     ("free-rod-2d", 6, {}),
@@ -188,3 +191,59 @@ def test_structured_kkt_solve_matches_the_dense_one(name, nodes, params, monkeyp
     del model._patterns[model.n_dof + m]
     np.testing.assert_allclose(np.asarray(a), np.asarray(a_dense), rtol=1e-10,
                                atol=1e-10 * float(np.abs(a_dense).max()))
+
+
+@pytest.mark.xdist_group("cantilever-flutter")
+def test_structured_kvaerno5_stage_solve_is_the_dense_newton_solve():
+    # (I - c J) d = r by the Schur complement and block LU against a dense solve with
+    # the ODE's Jacobian J = d(q', v', W') / d(q, v, W) from automatic differentiation,
+    # at a state off equilibrium (a direct solve: round-off times its conditioning), on
+    # the open cantilever with its volume constraint (index-1): every block of the solve
+    from vibench.schemes.kvaerno5_structured import stage_solver
+
+    case = make_case("cantilever-flutter", 6, {"u": 5.0})
+    model = case.model
+    prm = {k: jnp.asarray(v, jnp.float64) for k, v in case.model_params().items()}
+    q, v = (jnp.asarray(a) for a in case.initial_state())
+    rng = np.random.default_rng(5)
+    v = v + 0.1 * jnp.asarray(rng.standard_normal(v.shape))
+    n, c = model.n_dof, 2.6e-3
+    field, factors, newton_solve = stage_solver(model, prm, c)
+
+    def flat(y):
+        out = field(y[:n], y[n:2 * n])
+        return jnp.concatenate([out[0], out[1], jnp.atleast_1d(out[2])])
+
+    y = jnp.concatenate([q, v, jnp.zeros(1)])
+    dense = jnp.eye(2 * n + 1) - c * jax.jit(jax.jacfwd(flat))(y)
+    r = jnp.asarray(rng.standard_normal(2 * n + 1))
+    want = np.linalg.solve(np.asarray(dense), np.asarray(r))
+    got = jax.jit(lambda q, v, r: newton_solve(factors(q, v), (r[:n], r[n:2 * n], r[2 * n])))(
+        q, v, r)
+    got = np.concatenate([np.asarray(got[0]), np.asarray(got[1]), np.atleast_1d(got[2])])
+    cond = np.linalg.cond(np.asarray(dense))
+    assert np.max(np.abs(got - want)) <= 10 * EPS * cond * np.max(np.abs(want))
+
+
+@pytest.mark.xdist_group("cantilever-flutter")
+def test_structured_kvaerno5_takes_diffrax_kvaerno5_steps():
+    # diffrax-kvaerno5 at fixed steps (the structured stages) against diffrax's own
+    # Kvaerno5 at the same steps: the same tableau and stage equations, solved by each
+    # Newton to its tolerance (diffrax's chord to 1e-8 of the stage's size), so the two
+    # agree to that tolerance per step; the conformance suite's nodes and frames (its
+    # executables) at a step past the explicit limit
+    from vibench.schemes._diffrax_base import DiffraxScheme
+
+    from vibench import _registry
+
+    scheme, steps = _registry.scheme("diffrax-kvaerno5"), 20
+    nodes, params = smoke_setup("cantilever-flutter")
+    case = make_case("cantilever-flutter", nodes, dict(params))
+    ours = scheme.solve(case, 1e-2, steps, frames=CHECK_FRAMES)
+    theirs = DiffraxScheme.solve(scheme, case, 1e-2, steps, frames=CHECK_FRAMES)
+    assert ours.status == theirs.status == "ok", (ours.reason, theirs.reason)
+    assert ours.stats["newton_iterations"] >= 6  # six implicit stages, one iteration each
+    # the last frame (diffrax saves its other frames by dense interpolation between steps)
+    q, p = theirs.q[-1], theirs.p[-1]
+    assert np.max(np.abs(ours.q[-1] - q)) <= 1e-8 * steps * np.max(np.abs(q))
+    assert np.max(np.abs(ours.p[-1] - p)) <= 1e-8 * steps * np.max(np.abs(p))

@@ -274,8 +274,9 @@ class AbstractModel(abc.ABC):
             cache[size] = blocks
         return cache[size]
 
-    def _kkt_solve(self, q, prm, rhs, rhs_g):
-        """``[M G^T; G 0] [a; lam] = [rhs; rhs_g]`` for ``a``.
+    def _kkt_solve(self, q, prm, rhs, rhs_g, multipliers: bool = False):
+        """``[M G^T; G 0] [a; lam] = [rhs; rhs_g]`` for ``a`` (``(a, lam)`` with
+        ``multipliers``).
 
         Block-tridiagonal when the model declares ``blocks()`` and the system
         has more than ``DENSE_KKT`` unknowns.
@@ -289,7 +290,8 @@ class AbstractModel(abc.ABC):
             big_g = jax.jacfwd(lambda e: self.constraints(self.retract(q, e), prm))(
                 self.tangent_zeros())
             kkt = jnp.block([[self.mass_matrix(q, prm), big_g.T], [big_g, jnp.zeros((m, m))]])
-            return jnp.linalg.solve(kkt, jnp.concatenate([rhs, rhs_g]))[:n]
+            x = jnp.linalg.solve(kkt, jnp.concatenate([rhs, rhs_g]))
+            return (x[:n], x[n:]) if multipliers else x[:n]
         from vibench._structured import solve_linear
 
         zero = self.tangent_zeros()
@@ -301,7 +303,8 @@ class AbstractModel(abc.ABC):
             v, lam = x[:n], x[n:]
             return jnp.concatenate([mass(v) + g_t(lam)[0], g_of(v)])
 
-        return solve_linear(pattern, op, jnp.concatenate([rhs, rhs_g]))[:n]
+        x = solve_linear(pattern, op, jnp.concatenate([rhs, rhs_g]))
+        return (x[:n], x[n:]) if multipliers else x[:n]
 
     def velocity(self, q, p, prm):
         """Inverse Legendre transform; exact for Lagrangians quadratic in v.
@@ -317,6 +320,13 @@ class AbstractModel(abc.ABC):
             return jnp.linalg.solve(self.mass_matrix(q, prm), p - b)
         return self._kkt_solve(q, prm, p - b, jnp.zeros_like(g))
 
+    def generalized_force(self, q, v, prm):
+        """``F(q, v) = M(q) a``, the right-hand side of ``acceleration`` (constraints apart):
+        ``dL/dq - (d2L/dv dq) v + ad*_v p + f``."""
+        dldq = self.q_gradient(lambda qq: self.lagrangian(qq, v, prm), q)
+        p, mixed = self.q_jvp(lambda qq: self.momentum(qq, v, prm), q, v)
+        return dldq - mixed + self.coadjoint(v, p) + self.force(q, v, prm)
+
     def acceleration(self, q, v, prm):
         """Solve the Euler-Lagrange equations M(q) a = dL/dq - (d2L/dv dq) v + ad*_v p + f.
 
@@ -326,19 +336,26 @@ class AbstractModel(abc.ABC):
         With constraints: the index-1 form, ``G a = -(d/dq (G v)) v`` with the
         multipliers eliminated (nothing holds ``g`` or ``G v`` at zero).
         """
+        return self.acceleration_and_multipliers(q, v, prm)[0]
+
+    def acceleration_and_multipliers(self, q, v, prm):
+        """``(a, lam)``: ``acceleration`` and the constraints' multipliers (None without
+        constraints), ``M a + G^T lam = F`` (``generalized_force``)."""
         import jax.numpy as jnp
 
-        dldq = self.q_gradient(lambda qq: self.lagrangian(qq, v, prm), q)
-        p, mixed = self.q_jvp(lambda qq: self.momentum(qq, v, prm), q, v)
-        rhs = dldq - mixed + self.coadjoint(v, p) + self.force(q, v, prm)
+        rhs = self.generalized_force(q, v, prm)
         if self.constraints(q, prm) is None:
-            return jnp.linalg.solve(self.mass_matrix(q, prm), rhs)
+            return jnp.linalg.solve(self.mass_matrix(q, prm), rhs), None
+        return self._kkt_solve(q, prm, rhs, -self.constraint_curvature(q, v, prm),
+                               multipliers=True)
+
+    def constraint_curvature(self, q, v, prm):
+        """``(d/dq (G(q) v)) v``: minus the right-hand side of ``G a`` in the index-1 form."""
 
         def gdot(qq):
             return self.q_jvp(lambda x: self.constraints(x, prm), qq, v)[1]
 
-        curvature = self.q_jvp(gdot, q, v)[1]
-        return self._kkt_solve(q, prm, rhs, -curvature)
+        return self.q_jvp(gdot, q, v)[1]
 
     def energy(self, q, v, prm):
         import jax.numpy as jnp
@@ -474,17 +491,19 @@ class AbstractScheme(abc.ABC):
     #: (``vibench.conformance``); the check then asserts what the reason allows
     known_deviations: ClassVar[Mapping[str, str]] = {}
 
-    def step_budget(self, case: AbstractCase) -> int | None:
-        """The most steps a bench cell of this scheme runs on ``case`` (None: no cap).
+    def step_budget(self, case: AbstractCase, adaptive: bool = False) -> int | None:
+        """The most steps a bench cell of this scheme runs on ``case`` (None: no cap),
+        at fixed steps or (``adaptive``) with tolerances.
 
         An expensive scheme declares it; the studies respect it (a shorter run,
         or the scheme left out of a cell that needs more).
         """
         return None
 
-    def within_budget(self, case: AbstractCase, steps: int | None = None) -> bool:
+    def within_budget(self, case: AbstractCase, steps: int | None = None,
+                      adaptive: bool = False) -> bool:
         """Whether ``steps`` steps on ``case`` are within the declared budgets."""
-        budget = self.step_budget(case)
+        budget = self.step_budget(case, adaptive)
         return ((budget is None or steps is None or steps <= budget)
                 and (self.node_budget is None or case.nodes <= self.node_budget))
 

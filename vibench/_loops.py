@@ -87,6 +87,7 @@ def frame_loop(
     frames: int,
     save: Callable = lambda state: state,
     measure: Callable | None = None,
+    fold=True,
 ):
     """Advance ``state0`` by ``steps`` calls of ``step``.
 
@@ -96,9 +97,11 @@ def frame_loop(
     index of each frame, the total iteration count, the failing step (-1 if
     none), the failure code and the extremes over every step (``extremes_out``;
     None without ``measure``, a function of the saved part as ``step_measures``'s
-    result of it).  Only the saved part is tested for finiteness.
+    result of it; ``fold``, traced, switches the accumulation off where the frames are
+    every step, without another executable).  Only the saved part is tested for
+    finiteness.
     """
-    fold = measure is not None
+    fold_in = measure is not None
 
     def advance(carry, f):
         target = (f * steps) // (frames - 1)
@@ -114,14 +117,15 @@ def frame_loop(
             fail = ~finite | ~conv
             code = jnp.where(fail & (bad < 0), jnp.where(finite, SOLVE_FAILED, NOT_FINITE), code)
             bad = jnp.where(fail & (bad < 0), k + 1, bad)
-            if fold:
-                acc = extremes_update(acc, measure(save(new)))
+            if fold_in:
+                acc = jax.lax.cond(fold, lambda a: extremes_update(a, measure(save(new))),
+                                   lambda a: a, acc)
             return new, k + 1, its + it, bad, code, acc
 
         carry = jax.lax.while_loop(cond, body, carry)
         return carry, (save(carry[0]), carry[1])
 
-    acc = extremes_init(measure(save(state0))) if fold else None
+    acc = extremes_init(measure(save(state0))) if fold_in else None
     init = (state0, jnp.asarray(0), jnp.zeros(2, int), jnp.asarray(-1), jnp.asarray(OK), acc)
     (_, _, its, bad, code, acc), (saved, ks) = jax.lax.scan(advance, init, jnp.arange(frames))
     return saved, ks, its, bad, code, None if acc is None else extremes_out(acc)

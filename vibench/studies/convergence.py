@@ -83,7 +83,7 @@ class Convergence(AbstractStudy):
 
     def _tolerances(self, scheme, case, horizon, tols, repeats, frames):
         nodes = case.nodes
-        cap = min(ADAPTIVE_STEPS, scheme.step_budget(case) or ADAPTIVE_STEPS)
+        cap = min(ADAPTIVE_STEPS, scheme.step_budget(case, adaptive=True) or ADAPTIVE_STEPS)
         for k, tol in enumerate(tols):
             (row,) = yield [Cell(CASE, scheme.name, nodes=nodes, dt=horizon / 500, steps=500,
                                  rtol=tol, atol=tol, reference=True, repeats=repeats,

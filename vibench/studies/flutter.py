@@ -14,7 +14,9 @@ inside that bracket.  The dt ladder ``DTS`` runs upward from each scheme's
 first rung and stops at the first rung where a run is not ok (its stability
 limit); rungs beyond a scheme's declared step budget are left out.  Schemes of
 declared order ``HIGH_ORDER`` and above start at the second rung, and above
-``MAX_ORDER`` they are left out: their error there is far below the bracket.
+``MAX_ORDER`` they are left out: their error there is far below the bracket; an
+implicit Runge-Kutta baseline starts at ``IMPLICIT_FIRST``, the explicit
+schemes' limit, past which it alone of the baselines runs.
 """
 
 from __future__ import annotations
@@ -52,6 +54,15 @@ ROUNDS = 8
 FLOOR_FACTOR = 10
 #: declared order from which the first rung is left out
 HIGH_ORDER = 4
+#: the implicit schemes' cost per step is also measured at this many nodes, at this step
+#: and this fraction of the critical speed
+COST_NODES, COST_DT, COST_FACTOR = 32, 1e-2, 0.9
+#: the schemes that step past the explicit limit here (the implicit Runge-Kutta baseline
+#: and the implicit midpoint VI; the other variational ones stop below 1e-3): every
+#: scheme's cost per step at the searches' nodes is in the same table
+COST_SCHEMES = ("diffrax-kvaerno5", "spacetime-vi-midpoint")
+#: the first rung of an implicit Runge-Kutta baseline: the explicit schemes' last
+IMPLICIT_FIRST = 1e-3
 #: declared order above which a scheme is left out: at the second rung the fifth-order
 #: pairs' boundary already lies within the measurement's floor (see boundary_text)
 MAX_ORDER = 5
@@ -256,6 +267,25 @@ def growth_rate_table(rows: pd.DataFrame) -> pd.DataFrame:
     return out.sort_values(["scheme", "dt", "u"], kind="stable").reset_index(drop=True)
 
 
+def cost_table(rows: pd.DataFrame) -> pd.DataFrame:
+    """Per implicit scheme, nodes and dt: ms per step and Newton iterations per step."""
+    cols = ["scheme", "nodes", "dt", "ms_per_step", "newton_per_step", "runs"]
+    if rows.empty or "newton_iterations" not in rows.columns:
+        return pd.DataFrame(columns=cols)
+    ok = rows[(rows["status"] == "ok") & rows["newton_iterations"].notna()
+              & (rows["task"] == "run")].copy()
+    if ok.empty:
+        return pd.DataFrame(columns=cols)
+    ok["ms_per_step"] = 1e3 * rp.floats(ok, "wall_time_s") / rp.floats(ok, "steps")
+    ok["newton_per_step"] = rp.floats(ok, "newton_iterations")
+    out = (ok.groupby(["scheme", "nodes", "dt"])
+             .agg(ms_per_step=("ms_per_step", "median"),
+                  newton_per_step=("newton_per_step", "mean"),
+                  runs=("ms_per_step", "size"))
+             .reset_index())
+    return out[cols].sort_values(["scheme", "nodes", "dt"]).reset_index(drop=True)
+
+
 def first_bracket(rows: pd.DataFrame) -> pd.DataFrame:
     """The runs at ``FACTORS`` times the linear theory's critical speed (each search's first
     round), where the theory's growth rate is known to be well away from zero."""
@@ -278,6 +308,20 @@ class Flutter(AbstractStudy):
         "per dt")
     order: ClassVar[int] = 50
 
+    def cells(self, plan: Plan) -> list[Cell]:
+        """The implicit schemes' cost per step at ``COST_NODES`` nodes, below the boundary
+        at a step past the explicit limit (the searches run at the bench's 12)."""
+        if plan.quick or not plan.has_case(CASE):
+            return []
+        u = round(COST_FACTOR * flutter_speed(COST_NODES), 6)
+        params = TUBE + (("beta", FLUTTER_BETA), ("u", u))
+        case = plan.case(CASE, COST_NODES, params)
+        steps = int(round(HORIZON / COST_DT))
+        return [Cell(CASE, s.name, nodes=COST_NODES, dt=COST_DT, steps=steps, params=params,
+                     frames=FRAMES, study=self.name)
+                for s in plan.take(CASE, COST_NODES, params, where=lambda s: s.name in COST_SCHEMES)
+                if s.within_budget(case, steps)]
+
     def searches(self, plan: Plan) -> list[Search]:
         if not plan.has_case(CASE):
             return []
@@ -291,6 +335,9 @@ class Flutter(AbstractStudy):
             ladder = [dt for dt in dts if s.within_budget(case, int(round(horizon / dt)))]
             if s.temporal_order >= HIGH_ORDER and not plan.quick:
                 ladder = [dt for dt in ladder if dt > DTS[0]]
+            if s.implicit and s.family != "variational" and not plan.quick:
+                # an implicit baseline's point is the steps past the explicit ones' limit
+                ladder = [dt for dt in ladder if dt >= IMPLICIT_FIRST]
             if not ladder:
                 continue
 
@@ -305,6 +352,7 @@ class Flutter(AbstractStudy):
     def blocks(self, rows, store):
         from vibench import _plotting as plots
 
+        rows, costs = _searched(rows), rows
         app = apparent_critical_speed(rows)
         nodes = sorted({int(n) for n in rp.floats(rows, "nodes").dropna()})
         where = f"{CASE}, {', '.join(map(str, nodes))} nodes, beta = {FLUTTER_BETA}"
@@ -328,10 +376,25 @@ class Flutter(AbstractStudy):
             Para(f"Growth rates of the first bracket ({' and '.join(map(str, FACTORS))} "
                  "u_critical), theory against measured:"),
             Table(growth_rate_table(first_bracket(rows))),
+            Para("Cost of the implicit schemes per step (median over the runs at that dt), "
+                 "with their mean Newton iterations per step: the searches' runs at "
+                 f"{', '.join(map(str, nodes))} nodes and one run at {COST_NODES} nodes "
+                 f"({rp.fmt_value(COST_FACTOR)} u_critical). `diffrax-kvaerno5` at fixed steps "
+                 "solves its six implicit stages through a block-tridiagonal Schur complement "
+                 "(the same steps as diffrax's own dense stages, tests/test_structured.py); "
+                 "`spacetime-vi-midpoint` solves one implicit step by a chord Newton."),
+            Table(cost_table(costs)),
             *rp.failure_blocks(rows, "the first dt past a scheme's stability limit"),
         ]
 
     def summary(self, rows, store):
         return [Para("The flutter boundary each scheme reports (study `flutter`, "
                      f"{CASE}, beta = {FLUTTER_BETA}): "
-                     + boundary_text(apparent_critical_speed(rows)))]
+                     + boundary_text(apparent_critical_speed(_searched(rows))))]
+
+
+def _searched(rows: pd.DataFrame) -> pd.DataFrame:
+    """The searches' runs: not the cost runs at ``COST_NODES`` nodes."""
+    if rows.empty or "nodes" not in rows.columns:
+        return rows
+    return rows[rp.floats(rows, "nodes") != COST_NODES]

@@ -171,24 +171,27 @@ def ladder(plan: Plan, study: str, case: str, nodes: int, params, t_final: float
             steps = int(round(t_final / dt))
             if s.within_budget(inst, steps):
                 out.append(Cell(case, s.name, nodes=nodes, dt=dt, steps=steps, params=params,
-                                reference=True, frames=every_step(steps, inst, frames),
+                                reference=True, frames=every_step(steps, inst, frames, s),
                                 study=study))
     return out
 
 
-def every_step(steps: int, case, frames: int) -> int:
+def every_step(steps: int, case, frames: int, scheme) -> int:
     """Every step as a frame where the frame budget holds them, else ``frames``.
 
     Saved at every step, a run's maxima are over every step without the per-step
     energy evaluation its loop otherwise makes (``vibench._loops``), whose cost (a
     mass-matrix solve per step where the model has no cheaper velocity, as the tubes)
-    would enter the timed wall time of a scheme whose step is cheap; beyond the budget
-    (or for a model with its own velocity, a rod's diagonal mass) the loop takes them.
+    would enter the timed wall time of a variational scheme, whose step is cheap; beyond
+    the budget (or for a model with its own velocity, a rod's diagonal mass, or a
+    Runge-Kutta scheme) the loop takes them.
     """
     from vibench._interfaces import AbstractModel
 
-    if type(case.model).velocity is not AbstractModel.velocity:
-        return frames  # the model's own (cheap) velocity: the loop's extremes cost little
+    if type(case.model).velocity is not AbstractModel.velocity or scheme.family != "variational":
+        # the model's own (cheap) velocity, or a Runge-Kutta step of several evaluations of
+        # the acceleration (each a mass-matrix solve): the loop's extremes cost little
+        return frames
     every = steps + 1
     return every if every == choose_frames(steps, case.model.n_dof) else frames
 
@@ -207,7 +210,7 @@ def tolerances(plan: Plan, study: str, case: str, nodes: int, params, t_final: f
     inst = plan.case(case, nodes, params)
 
     def search(s):
-        budget = s.step_budget(inst)
+        budget = s.step_budget(inst, adaptive=True)
         cap = max_steps if budget is None else min(max_steps, budget)
         last = 0
         for k, tol in enumerate(tols):
@@ -229,7 +232,7 @@ def tolerances(plan: Plan, study: str, case: str, nodes: int, params, t_final: f
     # a scheme whose declared budget is below ADAPTIVE_FACTOR times the coarsest fixed
     # rung's steps is left out: its runs would stop at the budget, short of any tolerance
     return [search(s) for s in plan.supporting(case, nodes, params, where=lambda s: s.adaptive)
-            if s.step_budget(inst) is None or s.step_budget(inst) >= ADAPTIVE_FACTOR * min_steps]
+            if (s.step_budget(inst, adaptive=True) or math.inf) >= ADAPTIVE_FACTOR * min_steps]
 
 
 def _by_setup(rows: pd.DataFrame):
