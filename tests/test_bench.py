@@ -131,8 +131,12 @@ def test_the_plan_takes_schemes_by_capability_not_by_name():
     cells = [c for st in studies(["long"]) for c in st.cells(plan) if c.case == "free-rod-2d"]
     assert {c.scheme for c in cells} == every
     # a declared step budget shortens the implicit baseline's long rod run
+    from vibench import _registry
+
     kv = [c for c in cells if c.scheme == "diffrax-kvaerno5"]
-    assert kv and kv[0].steps == 500
+    case = plan.case("free-rod-2d", kv[0].nodes)
+    budget = _registry.scheme("diffrax-kvaerno5").step_budget(case)
+    assert budget < case.default_steps and kv[0].steps == budget
     # the quick grid takes each family's representatives on the costly cases
     quick = make_plan(quick=True)
     taken = {s.name for s in quick.take("cantilever-flutter", 6)}

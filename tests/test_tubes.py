@@ -28,22 +28,54 @@ def _stability(capsys, *args):
     return json.loads(capsys.readouterr().out)
 
 
+#: the tests' ladders: three node counts and three stiffnesses (the bench's
+#: verification study runs four of each, to 129 nodes, for error estimates of the
+#: limit itself); with three rungs the error estimate is the size of the correction
+#: (vibench/_extrapolate.py), so the test also asks that the extrapolation gain:
+#: the limit GAIN times closer to the reference than the finest rung
+TEST_NODES, TEST_STIFFNESS = "17,33,65", "1,4,16"
+GAIN = 20
+
+
+def _extrapolated(capsys, case, *sets):
+    args = ["--case", case, "--extrapolate", "--nodes", TEST_NODES, "--stiffness",
+            TEST_STIFFNESS, *(a for kv in sets for a in ("--set", kv))]
+    return _stability(capsys, *args)["extrapolated"]
+
+
+def _within(lim, reference, rounding=0.0):
+    assert lim["asymptotic"], lim
+    off = abs(lim["value"] - reference)
+    assert off <= lim["error"] + rounding, (lim, reference)
+    assert off <= abs(lim["finest"] - reference) / GAIN + rounding, (lim, reference)
+
+
 @pytest.mark.parametrize(("beta", "u_cf"), _flutter_reference())
-def test_cantilever_flutter_speed_matches_gregory_paidoussis(capsys, beta, u_cf):
-    out = _stability(capsys, "--case", "cantilever-flutter", "--set", f"beta={beta}",
-                     "--nodes", "64")
-    assert out["kind"] == "flutter"
-    assert abs(out["u_critical"] / u_cf - 1) < 5e-3
+def test_cantilever_flutter_speed_extrapolates_to_gregory_paidoussis(capsys, beta, u_cf):
+    from vibench._references import half_unit
+
+    ref = cantilever_flutter()
+    source = ref.loc[(ref["beta"] - beta).abs() < 1e-12, "source"].iloc[0]
+    out = _extrapolated(capsys, "cantilever-flutter", f"beta={beta}", "u=0")
+    # u_cf and, where the crossing is damped, its frequency (at Beck's coalescence the
+    # frequency is a square-root point: u_cf alone)
+    _within(out["u_critical"], u_cf, half_unit(u_cf, source=source))
+    # the frequencies at u = 0 do not depend on beta: Thomson's, every beta
+    for i, w in enumerate(CANTILEVER_OMEGA[:2]):
+        _within(out[f"frequency_{i + 1}"], w, 5e-9)
 
 
 @pytest.mark.parametrize(("ends", "u_div"), [("pinned-pinned", np.pi),
                                               ("clamped-clamped", 2 * np.pi)])
-def test_supported_pipe_divergence(capsys, ends, u_div):
-    out = _stability(capsys, "--case", "supported-pipe", "--set", f"ends={ends}",
-                     "--nodes", "64")
-    assert out["kind"] == "divergence"
-    assert out["omega_critical"] == 0.0
-    assert abs(out["u_critical"] / u_div - 1) < 5e-3
+def test_supported_pipe_divergence_extrapolates_to_theory(capsys, ends, u_div):
+    out = _extrapolated(capsys, "supported-pipe", f"ends={ends}", "u=0")
+    _within(out["u_critical"], u_div)
+    assert out["omega_critical"]["value"] == 0.0  # a divergence: a real eigenvalue
+
+
+def test_one_stability_run_is_a_divergence(capsys):
+    out = _stability(capsys, "--case", "supported-pipe", "--nodes", "33")
+    assert out["kind"] == "divergence" and out["omega_critical"] == 0.0
 
 
 def test_pinned_pipe_frequencies_follow_theory():

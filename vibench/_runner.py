@@ -35,7 +35,7 @@ ENERGY_BLOWUP = 1e3
 #: the reference that runs of the case to ``dt`` (the horizon) are checked against, or
 #: warm: a run whose row is dropped, made to compile its executables ahead of a timed run
 #: (into the persistent cache) while other cells run beside it
-TASKS = ("run", "stability", "reference", "warm")
+TASKS = ("run", "stability", "extrapolate", "reference", "warm")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -357,6 +357,8 @@ def run_cell(cell: Cell) -> tuple[dict[str, Any], pd.DataFrame]:
     case = make_case(cell.case, cell.nodes, dict(cell.params))
     if cell.task == "stability":
         return _run_stability(cell, case)
+    if cell.task == "extrapolate":
+        return _run_extrapolate(cell, case)
     if cell.task == "reference":
         return _run_reference(cell, case)
     if cell.scheme is None:
@@ -438,6 +440,37 @@ def _run_stability(cell: Cell, case: AbstractCase) -> tuple[dict[str, Any], pd.D
     else:
         row.update(status="ok", case_u_critical=out.get("u_critical"),
                    case_omega_critical=out.get("omega_critical"), case_kind=out.get("kind"))
+    row["wall_time_s"] = time.perf_counter() - start
+    return {k: _plain(v) for k, v in row.items()}, pd.DataFrame({"t": []})
+
+
+def _run_extrapolate(cell: Cell, case: AbstractCase) -> tuple[dict[str, Any], pd.DataFrame]:
+    """The case's linear theory over a node ladder ending at ``cell.nodes`` (and the
+    regularization ladder) and its Richardson limits (``vibench._stability``): per
+    quantity ``case_<q>`` (the limit), ``case_<q>_error`` (its error estimate),
+    ``case_<q>_order_nodes`` and ``_order_stiffness``; the ladder itself as JSON in
+    ``case_ladder``."""
+    import time
+
+    from vibench import _stability as st
+
+    row = _base_row(cell, case, None, None)
+    start = time.perf_counter()
+    try:
+        out = st.stability_ladder(cell.case, dict(cell.params), st.node_ladder(case.nodes))
+    except Exception as err:
+        _failed(row, err, "extrapolate")
+    else:
+        row.update(status="ok", case_kind=out["ladder"][-1]["kind"],
+                   case_ladder=json.dumps(out["ladder"]),
+                   case_stiffness=json.dumps(out["stiffness"]))
+        for qty, lim in out["extrapolated"].items():
+            if lim is None:
+                continue
+            row.update({f"case_{qty}": lim["value"], f"case_{qty}_error": lim["error"],
+                        f"case_{qty}_order_nodes": lim["order_nodes"],
+                        f"case_{qty}_order_stiffness": lim["order_stiffness"],
+                        f"case_{qty}_finest": lim["finest"]})
     row["wall_time_s"] = time.perf_counter() - start
     return {k: _plain(v) for k, v in row.items()}, pd.DataFrame({"t": []})
 

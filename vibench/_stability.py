@@ -170,7 +170,8 @@ def _build_linear_matrices(model: AbstractModel):
         ok = False
         for _ in range(maxiter):
             f, m, c, k = exe(q, prm)
-            dq = jnp.linalg.solve(k, f)  # d(forces)/dq = -K
+            # d(forces)/dq = -K; numpy's solve (jnp's would compile once per shape)
+            dq = jnp.asarray(np.linalg.solve(np.asarray(k), np.asarray(f)))
             q = q + dq
             if float(jnp.max(jnp.abs(dq))) <= tol * (1.0 + float(jnp.max(jnp.abs(q)))):
                 ok = True
@@ -179,6 +180,11 @@ def _build_linear_matrices(model: AbstractModel):
         return q, m, c, k, ok
 
     return run
+
+
+#: the shift of ``FlowSpectrum.slow``: on the negative real axis, away from a divergence
+#: (an eigenvalue through 0) and from the slow modes' frequencies
+SLOW_SHIFT = -0.5
 
 
 class NotExactInFlow(RuntimeError):
@@ -281,6 +287,34 @@ class FlowSpectrum:
         slow = ev[np.argsort(np.abs(ev))[: 2 * modes]]
         return complex(slow[np.argmax(slow.real)])
 
+    def conservative(self) -> bool:
+        """The flow term ``u C1`` has no symmetric part (zero, or gyroscopic)."""
+        c1 = self.c1
+        return bool(np.max(np.abs(c1 + c1.T)) <= 1e-12 * max(np.max(np.abs(c1)), 1e-300))
+
+    def slow(self, u: float, modes: int = 6) -> np.ndarray:
+        """The ``2 modes`` eigenvalues nearest zero, by shift-invert Arnoldi.
+
+        The same set that ``leading`` chooses from, an order of magnitude faster than
+        every eigenvalue at 64 nodes and more.  The shift is ``SLOW_SHIFT``, not 0:
+        at a divergence an eigenvalue passes through 0, ``A(u)`` turns singular, and
+        shift-invert about 0 loses the other eigenvalues' accuracy; two more are
+        asked for so that the nearest to 0 are among them.  Falls back to the full
+        solve where Arnoldi does not converge.
+        """
+        import scipy.sparse.linalg as sla
+
+        k = 2 * modes
+        if 2 * self.n <= k + 4:
+            ev = self.eigenvalues(u)
+            return ev[np.argsort(np.abs(ev))[:k]]
+        try:
+            ev = sla.eigs(self.companion(u), k=k + 2, sigma=SLOW_SHIFT, which="LM",
+                          return_eigenvectors=False, tol=0.0)
+        except (RuntimeError, ValueError, sla.ArpackError):
+            ev = self.eigenvalues(u)
+        return ev[np.argsort(np.abs(ev))[:k]]
+
     def summary(self, u: float, count: int = 3) -> dict:
         """What ``vibench stability`` prints: critical speed, kind, frequencies, growth at u."""
         u_c, w_c, kind = self.critical()
@@ -329,3 +363,173 @@ class FlowSpectrum:
         lead, scale = ev[np.argmax(ev.real)], np.max(np.abs(ev))
         kind = "divergence" if abs(lead.imag) <= 1e-6 * scale else "flutter"
         return hi, (0.0 if kind == "divergence" else abs(lead.imag)), kind
+
+
+# --- the limit in nodes and in the regularization (Richardson) ---------------
+
+#: a refined critical speed is found to this relative tolerance
+REFINE_REL = 1e-11
+#: relative accuracy of an eigenvalue-derived rung value: its noise in ``richardson``
+EIG_NOISE = 1e-10
+#: a conservative crossing counts where a slow real part exceeds this fraction of its
+#: eigenvalue's size (round-off on a gyroscopic pipe: up to about 1e-6 of it at the
+#: stiffest rung of the ladder)
+CONSERVATIVE_TOL = 1e-5
+#: the default node ladder of ``vibench stability --extrapolate``: doubling the
+#: elements (``h = 1 / (nodes - 1)``), planar cases
+NODE_LADDER = (17, 33, 65, 129)
+#: the regularization ladder: ``EA, GA`` times and ``rhoI`` divided by each factor
+#: (toward the inextensible, shear-rigid Euler-Bernoulli limit; compliance ``1 / f``)
+STIFFNESS_LADDER = (1.0, 4.0, 16.0, 64.0)
+#: the case parameters a stiffness factor scales (multiplied; ``rhoI`` divided)
+REGULARIZATION = {"EA": 1, "GA": 1, "rhoI": -1}
+
+
+def node_ladder(finest: int, rungs: int = 4) -> list[int]:
+    """``rungs`` node counts halving the elements down from ``finest`` (``129``: 17, 33,
+    65, 129); ``finest - 1`` must divide by ``2^(rungs - 1)``."""
+    step = 2 ** (rungs - 1)
+    if finest < 1 + step or (finest - 1) % step:
+        raise ValueError(f"a ladder of {rungs} node counts halving down from {finest} needs "
+                         f"{finest} - 1 divisible by {step} (for example {8 * step + 1})")
+    return [(finest - 1) // 2**k + 1 for k in range(rungs - 1, -1, -1)]
+
+
+def refine_critical(fs: FlowSpectrum, guess: float, u_max: float = U_MAX,
+                    rel: float = REFINE_REL) -> tuple[float | None, float | None, str | None]:
+    """The first crossing near ``guess`` (a coarser rung's), to ``rel``.
+
+    On the slow modes (``FlowSpectrum.slow``: the crossing mode is one of them, the
+    fast axial and shear modes stay damped or neutral).  The bracket widens from
+    ``guess (1 -+ 2%)`` until it holds the crossing and the lower end is stable (no
+    crossing is looked for below it: a node ladder moves the boundary by far less).
+    A damped crossing (a flow term with a symmetric part: the leading real part
+    negative below it) is refined by Brent's method on that real part, which is
+    smooth there; a conservative one (Beck's column, divergence of a supported
+    pipe: real parts zero to round-off below) by bisection on growth beyond
+    ``CONSERVATIVE_TOL`` of the slow modes' size, a threshold that moves a
+    square-root crossing ``lambda ~ c sqrt(u - u_c)`` only by its square
+    (``(tol / c)^2``: below 1e-8 relative for ``c >= 1`` at the slow sizes here).
+    """
+    # a flow term without a symmetric part (none, or gyroscopic): the spectrum is
+    # symmetric under lambda -> -lambda, real parts are zero to round-off until the
+    # crossing and grow as a square root beyond it
+    conservative = fs.conservative()
+
+    def growth(u):  # the slow modes' largest real part beyond their round-off
+        ev = fs.slow(u)
+        if conservative:  # each eigenvalue against its own size
+            grow = ev.real - CONSERVATIVE_TOL * np.abs(ev)
+            lead = ev[np.argmax(grow)]
+            return (float(lead.real) if grow.max() > 0 else 0.0), lead
+        lead = ev[np.argmax(ev.real)]
+        return (float(lead.real) if lead.real > GROWTH_TOL * np.max(np.abs(ev)) else 0.0), lead
+
+    lo, hi = guess * 0.98, guess * 1.02
+    while growth(lo)[0] > 0 and lo > 1e-6:
+        lo *= 0.9
+    while growth(hi)[0] == 0:
+        hi *= 1.1
+        if hi > u_max:
+            return None, None, None
+    if not conservative:
+        from scipy.optimize import brentq
+
+        u_c = float(brentq(lambda u: growth(u)[1].real, lo, hi, xtol=1e-14,
+                           rtol=max(rel, 4 * np.finfo(float).eps)))
+        return u_c, abs(growth(u_c)[1].imag), "flutter"
+    while hi - lo > rel * hi:
+        mid = 0.5 * (lo + hi)
+        if growth(mid)[0] > 0:
+            hi = mid
+        else:
+            lo = mid
+    lead = growth(hi)[1]
+    kind = "divergence" if abs(lead.imag) <= 1e-6 * abs(lead) else "flutter"
+    return hi, (0.0 if kind == "divergence" else abs(lead.imag)), kind
+
+
+def stability_ladder(case_name: str, params: dict, nodes=NODE_LADDER,
+                     stiffness=STIFFNESS_LADDER, count: int = 3, progress=None) -> dict:
+    """The case's linear theory over a node ladder and a regularization ladder, and
+    its limit by Richardson (``vibench._extrapolate``): in the compliance ``1 / factor``
+    first, at each node count (the differences between stiffnesses at one node count
+    are free of the discretization error, which the node counts share), then the
+    stiffness limits in the node spacing ``1 / (nodes - 1)``.
+
+    Returns the ladder (one entry per rung) and, per quantity (``u_critical``,
+    ``omega_critical``, ``frequency_1..count`` at the case's ``u``), the limit with its
+    error estimate: the node extrapolation's plus the largest of the stiffness
+    extrapolations' (each is an error of an input to the next).  A case without the
+    Cosserat regularization's parameters takes the node ladder only.
+    """
+    import time
+
+    from vibench._runner import make_case
+
+    nodes = sorted(int(n) for n in nodes)
+    base = make_case(case_name, nodes[0], params)
+    has_reg = all(k in base.parameters for k in REGULARIZATION)
+    factors = sorted(float(f) for f in stiffness) if has_reg else [1.0]
+    if len(nodes) < 3 or len(set(nodes)) != len(nodes):
+        raise ValueError(f"a node ladder needs three distinct node counts or more; got {nodes}")
+    rungs, guesses = [], {}
+    for f in factors:
+        scaled = dict(params)
+        if has_reg:
+            for k, sign in REGULARIZATION.items():
+                scaled[k] = base.params[k] * f**sign
+        for n in nodes:
+            start = time.perf_counter()
+            case = make_case(case_name, n, scaled)
+            fs = case.spectrum
+            u = case.params["u"]
+            guess = guesses.get(f, guesses.get("any"))
+            if guess is None:
+                u_c, w_c, kind = fs.critical()
+                if u_c is not None:
+                    u_c, w_c, kind = refine_critical(fs, u_c)
+            else:
+                u_c, w_c, kind = refine_critical(fs, guess)
+            if u_c is not None:
+                guesses[f] = guesses["any"] = u_c
+            freqs = fs.frequencies(u, count)
+            rung = {"nodes": n, "factor": f, "u_critical": u_c, "omega_critical": w_c,
+                    "kind": kind, "time_s": time.perf_counter() - start,
+                    **{k: case.params[k] for k in REGULARIZATION if has_reg},
+                    **{f"frequency_{i + 1}": w for i, w in enumerate(freqs)}}
+            rungs.append(rung)
+            if progress is not None:
+                progress(rung)
+    quantities = ["u_critical", "omega_critical", *(f"frequency_{i + 1}" for i in range(count))]
+    out = {qty: _limit(rungs, qty, nodes, factors) for qty in quantities}
+    return {"case": case_name, "params": params, "nodes": nodes, "stiffness": factors,
+            "ladder": rungs, "extrapolated": out}
+
+
+def _limit(rungs: list[dict], qty: str, nodes: list[int], factors: list[float]) -> dict | None:
+    """One quantity's limit: stiffness first at each node count, then nodes."""
+    from vibench._extrapolate import Extrapolated, richardson
+
+    table = {(r["nodes"], r["factor"]): r.get(qty) for r in rungs}
+    if any(v is None for v in table.values()):
+        return None
+    per_nodes = []
+    for n in nodes:
+        vals = [table[n, f] for f in factors]
+        if len(factors) >= 3:
+            noise = EIG_NOISE * max(abs(v) for v in vals)
+            per_nodes.append(richardson([1.0 / f for f in factors], vals, noise))
+        else:  # no stiffness ladder: the value at the (one) stiffness
+            per_nodes.append(Extrapolated(vals[-1], 0.0, None, True, vals[-1]))
+    stiff_error = max(e.error for e in per_nodes) if len(factors) >= 3 else 0.0
+    limit = richardson([1.0 / (n - 1) for n in nodes], [e.value for e in per_nodes],
+                       EIG_NOISE * abs(per_nodes[-1].value) + stiff_error)
+    return {"value": limit.value, "error": limit.error + stiff_error,
+            "order_nodes": limit.order,
+            "order_stiffness": per_nodes[-1].order if len(factors) >= 3 else None,
+            "asymptotic": limit.asymptotic and (len(factors) < 3 or all(
+                e.asymptotic for e in per_nodes)),
+            "finest": table[nodes[-1], factors[-1]],
+            "stiffness_limits": [{"nodes": n, **e.as_dict()} for n, e in
+                                 zip(nodes, per_nodes, strict=True)]}

@@ -59,8 +59,18 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, help="also store the cell in this results directory")
     stab = sub.add_parser("stability", help="linear stability of a tube case (critical flow speed)")
     stab.add_argument("--case", required=True)
-    stab.add_argument("--nodes", type=int)
-    stab.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    stab.add_argument("--nodes", metavar="N[,N2,...]",
+                      help="nodes (default: the case's); with --extrapolate a ladder of three "
+                           "or more, comma-separated (default 17,33,65,129)")
+    stab.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                      help="a case parameter (repeatable)")
+    stab.add_argument("--extrapolate", action="store_true",
+                      help="run a node ladder (and, where the case has EA, GA and rhoI, a "
+                           "stiffness ladder toward the inextensible limit) and report each "
+                           "value's Richardson limit with an error estimate")
+    stab.add_argument("--stiffness", metavar="F1,F2,F3",
+                      help="with --extrapolate: factors multiplying EA and GA and dividing "
+                           "rhoI (default 1,4,16,64); one factor: the node ladder only")
     stab.add_argument("--json", action="store_true")
     bench = sub.add_parser("bench", help="the default grid (or a subset): table and report")
     bench.add_argument("--quick", action="store_true", help="a small grid (smoke test)")
@@ -161,6 +171,15 @@ def cmd_run(args) -> int:
     return 0 if row["status"] == "ok" else 1
 
 
+def _numbers(text: str | None, what: str, kind=float) -> list | None:
+    if text is None:
+        return None
+    try:
+        return [kind(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise BadInput(f"{what} must be comma-separated numbers; got {text!r}") from None
+
+
 def cmd_stability(args) -> int:
     import time
 
@@ -168,7 +187,13 @@ def cmd_stability(args) -> int:
     from vibench._runner import make_case
 
     params = _parse_sets(args.set)
-    case = make_case(args.case, args.nodes, params)
+    ladder = _numbers(args.nodes, "--nodes", int)
+    if ladder is not None and not args.extrapolate and len(ladder) != 1:
+        raise BadInput("--nodes takes one number without --extrapolate; got "
+                       f"{args.nodes!r}")
+    if args.stiffness is not None and not args.extrapolate:
+        raise BadInput("--stiffness needs --extrapolate")
+    case = make_case(args.case, ladder[0] if ladder else None, params)
     if not hasattr(case, "stability"):
         have = [n for n in _registry.names("case")
                 if hasattr(_registry.case_class(n), "stability")]
@@ -176,6 +201,8 @@ def cmd_stability(args) -> int:
                        f"cases with one: {', '.join(have)}")
     from vibench._stability import NotExactInFlow
 
+    if args.extrapolate:
+        return _extrapolate(args, case, params, ladder)
     start = time.perf_counter()
     try:
         result = case.stability()
@@ -190,6 +217,51 @@ def cmd_stability(args) -> int:
     else:
         for key, value in out.items():
             print(f"{key:16s} {value}")
+    return 0
+
+
+def _extrapolate(args, case, params, ladder) -> int:
+    import time
+
+    from vibench import _stability as st
+
+    ladder = ladder or list(st.NODE_LADDER)
+    factors = _numbers(args.stiffness, "--stiffness") or list(st.STIFFNESS_LADDER)
+    if len(ladder) < 3 or len(set(ladder)) != len(ladder):
+        raise BadInput(f"--nodes with --extrapolate takes three or more distinct node counts; "
+                       f"got {args.nodes!r}")
+    low, high = type(case).min_nodes, type(case).max_nodes
+    if not all(low <= n <= high for n in ladder):
+        raise BadInput(f"--nodes for case {case.name}: each between {low} and {high}; "
+                       f"got {args.nodes!r}")
+    if not (len(factors) in (1,) or len(factors) >= 3) or min(factors) <= 0:
+        raise BadInput("--stiffness takes one factor (no stiffness ladder) or three or more, "
+                       f"all > 0; got {args.stiffness!r}")
+
+    def progress(rung):
+        if not args.json:
+            print(f"  nodes {rung['nodes']:4d}  factor {rung['factor']:g}  u_critical "
+                  f"{rung['u_critical']}  ({rung['time_s']:.1f} s)", flush=True)
+
+    start = time.perf_counter()
+    try:
+        out = st.stability_ladder(case.name, params, ladder, factors, progress=progress)
+    except st.NotExactInFlow as err:
+        raise BadInput(f"case {case.name} with these parameters has no flow-independent "
+                       f"equilibrium to linearize about ({err})") from err
+    out["time_s"] = time.perf_counter() - start
+    if args.json:
+        print(json.dumps(out, default=str))
+        return 0
+    for qty, lim in out["extrapolated"].items():
+        if lim is None:
+            print(f"{qty:16s} (none on this ladder)")
+            continue
+        order = ", ".join(f"order in {w} {lim[k]:.2f}" for w, k in
+                          (("nodes", "order_nodes"), ("stiffness", "order_stiffness"))
+                          if lim[k] is not None)
+        print(f"{qty:16s} {lim['value']:.10g} +- {lim['error']:.2g}  ({order or 'not asymptotic'})")
+    print(f"{'time_s':16s} {out['time_s']:.1f}")
     return 0
 
 
