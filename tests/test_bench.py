@@ -79,10 +79,12 @@ def test_a_scheme_from_its_own_distribution_enters_list_conformance_and_bench(tm
     done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=900)
     assert done.returncode == 0 and done.stdout.strip() == "[]", done.stdout + done.stderr
-    # every quick study that runs a planar unconstrained case takes it, with no edit to vibench
+    # every quick study that runs a planar unconstrained case takes it, with no edit to
+    # vibench (those cases only: the tubes' linear-theory cells run no scheme)
     out = tmp_path / "store"
-    _vibench(["bench", "--quick", "--scheme", "throwaway-vi", "--out", str(out), "--no-report"],
-             dist, tmp_path)
+    only = ["--case", "free-rod-2d", "--case", "stretch3"]
+    _vibench(["bench", "--quick", "--scheme", "throwaway-vi", *only, "--out", str(out),
+              "--no-report"], dist, tmp_path)
     table = ResultStore(out).table()
     assert set(table["scheme"].dropna()) == {"throwaway-vi"}
     assert set(table["study"]) >= {"long", "convergence", "stability", "scaling", "long-time"}
@@ -93,7 +95,7 @@ def test_a_scheme_from_its_own_distribution_enters_list_conformance_and_bench(tm
     mine = before["scheme"] == "throwaway-vi"  # the linear theory's cells use no scheme
     mod = dist / "vbx_throwaway" / "__init__.py"
     mod.write_text(mod.read_text() + "\n# an edit\n")
-    log = _vibench(["bench", "--quick", "--scheme", "throwaway-vi", "--out", str(out),
+    log = _vibench(["bench", "--quick", "--scheme", "throwaway-vi", *only, "--out", str(out),
                     "--no-report"], dist, tmp_path).stderr
     assert (f"{int(mine.sum())} stored cells were made by code that has changed since and "
             f"are recomputed: throwaway-vi {int(mine.sum())}") in log

@@ -438,6 +438,20 @@ def refine_critical(fs: FlowSpectrum, guess: float, u_max: float = U_MAX,
         u_c = float(brentq(lambda u: growth(u)[1].real, lo, hi, xtol=1e-14,
                            rtol=max(rel, 4 * np.finfo(float).eps)))
         return u_c, abs(growth(u_c)[1].imag), "flutter"
+    if abs(growth(hi)[1].imag) <= 1e-6 * abs(growth(hi)[1]):
+        # a divergence: the slowest pair +-i omega meets at 0 and turns real, so the
+        # square of the eigenvalue nearest 0 (-omega^2, then lambda^2) crosses zero
+        # smoothly; Brent's method on it
+        def square(u):
+            ev = fs.slow(u)
+            return float((ev[np.argmin(np.abs(ev))] ** 2).real)
+
+        if square(lo) < 0 < square(hi):
+            from scipy.optimize import brentq
+
+            u_c = float(brentq(square, lo, hi, xtol=1e-14,
+                               rtol=max(rel, 4 * np.finfo(float).eps)))
+            return u_c, 0.0, "divergence"
     while hi - lo > rel * hi:
         mid = 0.5 * (lo + hi)
         if growth(mid)[0] > 0:
@@ -493,11 +507,12 @@ def stability_ladder(case_name: str, params: dict, nodes=NODE_LADDER,
                 u_c, w_c, kind = refine_critical(fs, guess)
             if u_c is not None:
                 guesses[f] = guesses["any"] = u_c
-            freqs = fs.frequencies(u, count)
+            ev = fs.slow(u, max(6, count))  # the slow modes: no full eigenvalue solve
+            freqs = np.sort(ev.imag[ev.imag > GROWTH_TOL * np.max(np.abs(ev))])[:count]
             rung = {"nodes": n, "factor": f, "u_critical": u_c, "omega_critical": w_c,
                     "kind": kind, "time_s": time.perf_counter() - start,
                     **{k: case.params[k] for k in REGULARIZATION if has_reg},
-                    **{f"frequency_{i + 1}": w for i, w in enumerate(freqs)}}
+                    **{f"frequency_{i + 1}": float(w) for i, w in enumerate(freqs)}}
             rungs.append(rung)
             if progress is not None:
                 progress(rung)
