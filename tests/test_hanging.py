@@ -34,3 +34,26 @@ def test_gravity_raises_the_critical_speed_and_converges_in_modes():
     u = [limit(0.2, g)["u_critical"] for g in (0.0, 10.0, 100.0)]
     assert u[0]["value"] < u[1]["value"] < u[2]["value"]
     assert all(x["error"] < 1e-4 * x["value"] for x in u), u
+
+
+@pytest.mark.xdist_group("garden-hose-3d")
+def test_the_3d_hose_extrapolates_to_the_hanging_pipe(capsys):
+    # the hardest of gamma = 10, 100 and beta = 0.2, 0.5 (all four agree, see the issue
+    # notes): a coarse rung's first crossing is a shear-rotation mode, and a 3-D tube's
+    # torsion is neutral; the ladder must follow the slow flutter mode
+    import json
+
+    from vibench import cli
+
+    args = ["stability", "--case", "garden-hose-3d", "--set", "gravity=100", "--set",
+            "beta=0.5", "--extrapolate", "--nodes", "9,17,33", "--stiffness", "1,4,16",
+            "--json"]
+    assert cli.main(args) == 0
+    model = json.loads(capsys.readouterr().out)["extrapolated"]
+    theory = limit(0.5, 100.0)
+    for qty in ("u_critical", "omega_critical"):
+        got, want = model[qty], theory[qty]
+        assert got["asymptotic"], got
+        assert abs(got["value"] - want["value"]) <= got["error"] + want["error"], (got, want)
+        # an error bar that says something: a few parts per thousand on this ladder
+        assert got["error"] <= 0.03 * want["value"], got

@@ -182,6 +182,9 @@ def _build_linear_matrices(model: AbstractModel):
     return run
 
 
+#: how many slow modes a refined crossing is looked for among: the bending modes of both
+#: planes of a 3-D tube up to the fifth or sixth, far below the shear-rotation modes
+SLOW_MODES = 12
 #: the shift of ``FlowSpectrum.slow``: on the negative real axis, away from a divergence
 #: (an eigenvalue through 0) and from the slow modes' frequencies
 SLOW_SHIFT = -0.5
@@ -309,8 +312,9 @@ class FlowSpectrum:
             ev = self.eigenvalues(u)
             return ev[np.argsort(np.abs(ev))[:k]]
         try:
+            # a fixed start vector: the same eigenvalues to the last bit on every call
             ev = sla.eigs(self.companion(u), k=k + 2, sigma=SLOW_SHIFT, which="LM",
-                          return_eigenvectors=False, tol=0.0)
+                          v0=np.ones(2 * self.n), return_eigenvectors=False, tol=0.0)
         except (RuntimeError, ValueError, sla.ArpackError):
             ev = self.eigenvalues(u)
         return ev[np.argsort(np.abs(ev))[:k]]
@@ -395,9 +399,16 @@ def node_ladder(finest: int, rungs: int = 4) -> list[int]:
     return [(finest - 1) // 2**k + 1 for k in range(rungs - 1, -1, -1)]
 
 
-def refine_critical(fs: FlowSpectrum, guess: float, u_max: float = U_MAX,
+def refine_critical(fs: FlowSpectrum, guess: float | None, u_max: float = U_MAX,
                     rel: float = REFINE_REL) -> tuple[float | None, float | None, str | None]:
-    """The first crossing near ``guess`` (a coarser rung's), to ``rel``.
+    """The first crossing of the slow modes near ``guess`` (a coarser rung's), to ``rel``;
+    with no guess, the first one above 0 (a scan by ``U_STEP``).
+
+    The slow modes' crossing, not the full spectrum's: on a soft or coarse tube a
+    shear-rotation mode (thousands of rad/s) can cross first (``garden-hose-3d`` at
+    beta = 0.5, gravity 100, 17 nodes: at u = 13.9, before the slow flutter at 14.7),
+    an artefact of the regularization that the extrapolation toward the
+    inextensible limit removes; the classical boundary is the slow modes'.
 
     On the slow modes (``FlowSpectrum.slow``: the crossing mode is one of them, the
     fast axial and shear modes stay damped or neutral).  The bracket widens from
@@ -417,7 +428,7 @@ def refine_critical(fs: FlowSpectrum, guess: float, u_max: float = U_MAX,
     conservative = fs.conservative()
 
     def growth(u):  # the slow modes' largest real part beyond their round-off
-        ev = fs.slow(u)
+        ev = fs.slow(u, SLOW_MODES)
         if conservative:  # each eigenvalue against its own size
             grow = ev.real - CONSERVATIVE_TOL * np.abs(ev)
             lead = ev[np.argmax(grow)]
@@ -425,7 +436,15 @@ def refine_critical(fs: FlowSpectrum, guess: float, u_max: float = U_MAX,
         lead = ev[np.argmax(ev.real)]
         return (float(lead.real) if lead.real > GROWTH_TOL * np.max(np.abs(ev)) else 0.0), lead
 
-    lo, hi = guess * 0.98, guess * 1.02
+    if guess is None:  # scan from rest for the first crossing
+        lo, hi = 0.0, U_STEP
+        while growth(hi)[0] == 0:
+            lo, hi = hi, hi + U_STEP
+            if hi > u_max:
+                return None, None, None
+        lo = max(lo, 1e-6)
+    else:
+        lo, hi = guess * 0.98, guess * 1.02
     while growth(lo)[0] > 0 and lo > 1e-6:
         lo *= 0.9
     while growth(hi)[0] == 0:
@@ -433,17 +452,27 @@ def refine_critical(fs: FlowSpectrum, guess: float, u_max: float = U_MAX,
         if hi > u_max:
             return None, None, None
     if not conservative:
-        from scipy.optimize import brentq
+        # the real part of the mode that grows at hi, followed to lo as the slow
+        # eigenvalue nearest it (a neutral mode the flow leaves alone, as a 3-D tube's
+        # torsion, has real part 0 to round-off and must not stand in for it)
+        target = growth(hi)[1]
 
-        u_c = float(brentq(lambda u: growth(u)[1].real, lo, hi, xtol=1e-14,
-                           rtol=max(rel, 4 * np.finfo(float).eps)))
-        return u_c, abs(growth(u_c)[1].imag), "flutter"
+        def mode(u):
+            ev = fs.slow(u, SLOW_MODES)
+            return ev[np.argmin(np.abs(ev - target))]
+
+        if mode(lo).real < 0 < mode(hi).real:
+            from scipy.optimize import brentq
+
+            u_c = float(brentq(lambda u: mode(u).real, lo, hi, xtol=1e-14,
+                               rtol=max(rel, 4 * np.finfo(float).eps)))
+            return u_c, abs(mode(u_c).imag), "flutter"
     if abs(growth(hi)[1].imag) <= 1e-6 * abs(growth(hi)[1]):
         # a divergence: the slowest pair +-i omega meets at 0 and turns real, so the
         # square of the eigenvalue nearest 0 (-omega^2, then lambda^2) crosses zero
         # smoothly; Brent's method on it
         def square(u):
-            ev = fs.slow(u)
+            ev = fs.slow(u, SLOW_MODES)
             return float((ev[np.argmin(np.abs(ev))] ** 2).real)
 
         if square(lo) < 0 < square(hi):
@@ -499,12 +528,7 @@ def stability_ladder(case_name: str, params: dict, nodes=NODE_LADDER,
             fs = case.spectrum
             u = case.params["u"]
             guess = guesses.get(f, guesses.get("any"))
-            if guess is None:
-                u_c, w_c, kind = fs.critical()
-                if u_c is not None:
-                    u_c, w_c, kind = refine_critical(fs, u_c)
-            else:
-                u_c, w_c, kind = refine_critical(fs, guess)
+            u_c, w_c, kind = refine_critical(fs, guess)
             if u_c is not None:
                 guesses[f] = guesses["any"] = u_c
             ev = fs.slow(u, max(6, count))  # the slow modes: no full eigenvalue solve
