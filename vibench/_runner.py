@@ -446,7 +446,8 @@ def _run_stability(cell: Cell, case: AbstractCase) -> tuple[dict[str, Any], pd.D
 
 def _run_extrapolate(cell: Cell, case: AbstractCase) -> tuple[dict[str, Any], pd.DataFrame]:
     """The case's linear theory over a node ladder ending at ``cell.nodes`` (and the
-    regularization ladder) and its Richardson limits (``vibench._stability``): per
+    bench's regularization ladder, ``BENCH_STIFFNESS``) and its Richardson limits
+    (``vibench._stability``): per
     quantity ``case_<q>`` (the limit), ``case_<q>_error`` (its error estimate),
     ``case_<q>_order_nodes`` and ``_order_stiffness``; the ladder itself as JSON in
     ``case_ladder``."""
@@ -457,7 +458,8 @@ def _run_extrapolate(cell: Cell, case: AbstractCase) -> tuple[dict[str, Any], pd
     row = _base_row(cell, case, None, None)
     start = time.perf_counter()
     try:
-        out = st.stability_ladder(cell.case, dict(cell.params), st.node_ladder(case.nodes))
+        out = st.stability_ladder(cell.case, dict(cell.params), st.node_ladder(case.nodes),
+                                  st.BENCH_STIFFNESS)
     except Exception as err:
         _failed(row, err, "extrapolate")
     else:

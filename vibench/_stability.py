@@ -385,6 +385,11 @@ NODE_LADDER = (17, 33, 65, 129)
 #: the regularization ladder: ``EA, GA`` times and ``rhoI`` divided by each factor
 #: (toward the inextensible, shear-rigid Euler-Bernoulli limit; compliance ``1 / f``)
 STIFFNESS_LADDER = (1.0, 4.0, 16.0, 64.0)
+#: the bench's regularization ladder (study ``verification``): three stiffnesses, so
+#: the stiffness limit's error estimate is the size of its correction; the fourth
+#: rung of ``STIFFNESS_LADDER`` costs a quarter of the study, which the bench's
+#: 15-minute budget does not hold
+BENCH_STIFFNESS = (1.0, 4.0, 16.0)
 #: the case parameters a stiffness factor scales (multiplied; ``rhoI`` divided)
 REGULARIZATION = {"EA": 1, "GA": 1, "rhoI": -1}
 

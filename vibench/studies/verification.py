@@ -2,7 +2,7 @@
 
 Each cell runs the linear theory of one case over a node ladder (17, 33, 65, 129
 nodes: ``vibench._stability.node_ladder``) and a regularization ladder (``EA``,
-``GA`` times and ``rhoI`` divided by 1, 4, 16, 64: toward the inextensible,
+``GA`` times and ``rhoI`` divided by 1, 4, 16: toward the inextensible,
 shear-rigid limit that the classical equation describes), and extrapolates each
 value by Richardson (``vibench._extrapolate``: the observed orders and the error
 rule are stated there).  The table sets each limit, with its error estimate,
@@ -121,12 +121,14 @@ class Verification(AbstractStudy):
             ", ".join(str(int(n)) for n in sorted(set(rp.floats(rows, "nodes")))) + " (finest)")
         held = int(table["within"].sum())
         worst = table["rel. difference"].abs().max()
-        text = (f"Richardson limits over nodes {ladder} and stiffness factors 1, 4, 16, 64 "
+        text = (f"Richardson limits over nodes {ladder} and stiffness factors 1, 4, 16 "
                 f"(EA, GA times, rhoI divided by the factor, from the cases' EA = GA = 1e5, "
                 f"rhoI = 1e-5): {held} of {len(table)} references within the error estimate "
                 f"(plus their own rounding); the largest relative difference is {worst:.2g}. "
                 "Error rule (vibench/_extrapolate.py): the change of the limit when the "
-                "finest rung is added, plus the stiffness extrapolation's.")
+                "finest node count is added, plus the stiffness extrapolation's (with three "
+                "stiffnesses, the size of its correction). `vibench stability --extrapolate` "
+                "adds a fourth stiffness, 64, and its error estimates are tighter.")
         return [Para(text), Table(table), *rp.failure_blocks(rows)]
 
     def summary(self, rows, store):
