@@ -126,6 +126,14 @@ def test_interrupted_bench_resumes_without_recomputing_or_losing_cells(tmp_path)
     (["--case", "free-rod-2d"], "cases with one: cantilever-flutter"),
     (["--case", "cantilever-flutter", "--nodes", "2"], "4 <= nodes"),
     (["--case", "cantilever-flutter", "--set", "beta=1.5"], "allowed: [0, 0.99]"),
+    (["--case", "cantilever-flutter", "--nodes", "17,33"], "takes one number"),
+    (["--case", "cantilever-flutter", "--extrapolate", "--nodes", "17,33"],
+     "three or more distinct"),
+    (["--case", "cantilever-flutter", "--extrapolate", "--nodes", "17,x"],
+     "comma-separated numbers"),
+    (["--case", "cantilever-flutter", "--extrapolate", "--stiffness", "1,4"],
+     "one factor (no stiffness ladder) or three or more"),
+    (["--case", "cantilever-flutter", "--stiffness", "1,4,16"], "needs --extrapolate"),
 ])
 def test_stability_bad_input_exits_2(argv, allowed, capsys):
     assert main(["stability", *argv]) == 2

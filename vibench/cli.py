@@ -234,7 +234,7 @@ def _extrapolate(args, case, params, ladder) -> int:
     if not all(low <= n <= high for n in ladder):
         raise BadInput(f"--nodes for case {case.name}: each between {low} and {high}; "
                        f"got {args.nodes!r}")
-    if not (len(factors) in (1,) or len(factors) >= 3) or min(factors) <= 0:
+    if len(factors) == 2 or min(factors) <= 0:
         raise BadInput("--stiffness takes one factor (no stiffness ladder) or three or more, "
                        f"all > 0; got {args.stiffness!r}")
 
