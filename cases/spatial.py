@@ -14,6 +14,7 @@ import functools
 from typing import ClassVar, final
 
 import numpy as np
+from vibench.cases.tubes import OUTLET_LAW
 
 from vibench._interfaces import AbstractCase, Parameter, Trajectory
 from vibench.models.tube3d import SpatialTube
@@ -131,7 +132,8 @@ class _Hose(AbstractCase):
     diagnostics: ClassVar[frozenset[str]] = frozenset({"energy_balance", "volume"})
 
     def make_model(self):
-        return SpatialTube(self.nodes, "clamped-free", fluid=True)
+        return SpatialTube(self.nodes, "clamped-free", fluid=True,
+                           outlet_law=self.params["outlet_law"])
 
     def model_params(self):
         p = self.params
@@ -225,9 +227,11 @@ _HOSE = {
                          low=0.0, high=1e3),
     "nu": Parameter(0.0, "Poisson ratio of the wall (section narrows as it stretches)",
                     low=0.0, high=0.5),
-    "chi": Parameter(0.0, "flattening of the section under bending (Brazier)", low=0.0,
-                     high=10.0),
+    "chi": Parameter(0.0, "section lost under bending, A ~ 1 / (1 + chi kappa^2) "
+                     "(phenomenological, quadratic; not Brazier's quartic ovalization)",
+                     low=0.0, high=10.0),
     "amplitude": Parameter(0.02, "initial tip deflection, in L", low=0.0, high=0.5),
+    "outlet_law": OUTLET_LAW,
 }
 
 
@@ -263,6 +267,10 @@ class GardenHose3D(_Hose):
     }
     default_dt: ClassVar[float] = 1e-4
     default_steps: ClassVar[int] = 30_000
+    #: the observed temporal order: soft, below its flutter (u_cf = 3.28 at 4 nodes),
+    #: whirling from a nonlinear tip deflection
+    convergence: ClassVar[dict] = {"nodes": 4, "t_final": 3.5, "params": {
+        "EA": 10.0, "GA": 10.0, "rhoI": 0.01, "u": 2.0, "amplitude": 0.1}}
 
     def deflection(self, s):
         shape = s**2

@@ -25,7 +25,7 @@ from typing import ClassVar
 import numpy as np
 
 from vibench._interfaces import AbstractCase, Parameter, Trajectory
-from vibench.models.tube2d import PlanarTube
+from vibench.models.tube2d import OUTLET_LAWS, PlanarTube
 
 _POS = {"low": 0.0, "low_inclusive": False}
 _COMMON = {
@@ -37,6 +37,11 @@ _COMMON = {
                            low=0.0, high=0.5),
 }
 
+
+#: an open outlet's law (``vibench.models.tube2d``: Benjamin's force and the outlet
+#: pressure from the prescribed flow or from the model's own outflow)
+OUTLET_LAW = Parameter("outflow", "Benjamin's force and outlet pressure from the "
+                       "prescribed flow or the model's own outflow", choices=OUTLET_LAWS)
 
 _SPECTRA: dict = {}
 _VELOCITIES: dict = {}
@@ -57,7 +62,8 @@ class _TubeCase(AbstractCase):
         return "free"
 
     def make_model(self):
-        return PlanarTube(self.nodes, self.inlet, self.outlet())
+        return PlanarTube(self.nodes, self.inlet, self.outlet(),
+                          outlet_law=self.params.get("outlet_law", OUTLET_LAW.default))
 
     def model_params(self):
         p = self.params
@@ -127,11 +133,12 @@ class _TubeCase(AbstractCase):
         import scipy.linalg
 
         from vibench._jax import jit
+        from vibench._stability import leading_index
 
         fs, u = self.spectrum, self.params["u"]
         ev, left = scipy.linalg.eig(fs.companion(u), left=True, right=False)
         slow = np.argsort(np.abs(ev))[: 2 * 6]
-        w = left[:, slow[np.argmax(ev[slow].real)]]
+        w = left[:, slow[leading_index(ev[slow])]]
         model, n = self.model, fs.n
         prm = {k: jnp.asarray(x, jnp.float64) for k, x in self.model_params().items()}
         key = model.static_key()
@@ -156,8 +163,13 @@ class CantileverFlutter(_TubeCase):
     )
     parameters: ClassVar[dict[str, Parameter]] = {
         **_COMMON, "u": Parameter(5.0, "dimensionless flow speed U L sqrt(M / EI)",
-                                  low=0.0, high=50.0)}
+                                  low=0.0, high=50.0),
+        "outlet_law": OUTLET_LAW}
     diagnostics: ClassVar[frozenset[str]] = frozenset({"energy_balance", "volume"})
+    #: the observed temporal order: soft, below its flutter (u_cf = 1.18 at 5 nodes), a
+    #: nonlinear tip deflection
+    convergence: ClassVar[dict] = {"nodes": 5, "t_final": 2.0, "params": {
+        "EA": 10.0, "GA": 10.0, "rhoI": 0.03, "u": 1.0, "amplitude": 0.1}}
 
 
 class SupportedPipe(_TubeCase):
@@ -205,9 +217,13 @@ class CollapsibleTube(_TubeCase):
                         low=0.0, high=0.5),
         "stretch": Parameter(0.05, "initial uniform axial strain", low=-0.5, high=0.5),
         "amplitude": Parameter(0.05, "initial tip deflection, in L", low=0.0, high=0.5),
+        "outlet_law": OUTLET_LAW,
     }
     default_dt: ClassVar[float] = 1e-4
     diagnostics: ClassVar[frozenset[str]] = frozenset({"energy_balance", "volume"})
+    #: the observed temporal order: soft, with its own flow, section and stretch
+    convergence: ClassVar[dict] = {"nodes": 5, "t_final": 2.0,
+                                   "params": {"EA": 10.0, "GA": 10.0, "rhoI": 0.03}}
 
     def evaluate(self, traj: Trajectory):
         return {"case_nu": self.params["nu"]}

@@ -113,9 +113,16 @@ def test_flow_spectrum_polynomial_in_u_matches_direct_linearization():
     a[:n, n:] = np.eye(n)
     a[n:, :n] = -np.linalg.solve(m, k)
     a[n:, n:] = -np.linalg.solve(m, c)
-    direct = np.sort_complex(np.linalg.eigvals(a))
-    poly = np.sort_complex(case.spectrum.eigenvalues(3.0))
-    assert np.allclose(poly, direct, rtol=1e-7, atol=1e-7 * np.max(np.abs(direct)))
+    direct = np.linalg.eigvals(a)
+    poly = case.spectrum.eigenvalues(3.0)
+    # matched by distance, not by sorting: the neutral axial modes' real parts are
+    # round-off of either sign, which orders them differently in the two sets
+    from scipy.optimize import linear_sum_assignment
+
+    dist = np.abs(poly[:, None] - direct[None, :])
+    rows, cols = linear_sum_assignment(dist)
+    assert np.all(dist[rows, cols] <= 1e-7 * np.abs(direct[cols])
+                  + 1e-7 * np.max(np.abs(direct)))
 
 
 def test_labelled_and_reduced_models_agree():
@@ -224,3 +231,39 @@ def test_the_copied_references_equal_the_shared_file():
     if not path.is_file():
         pytest.skip("no shared/reference folder next to this checkout")
     pd.testing.assert_frame_equal(cantilever_flutter(), pd.read_csv(path))
+
+
+def _lowest_axial_mode(case, u):
+    """The eigenvalue of the slowest mode whose motion is mostly axial (x of the nodes)."""
+    import scipy.linalg
+
+    fs = case.spectrum
+    ev, vec = scipy.linalg.eig(fs.companion(u))
+    model = case.model.reduced()
+    axial = model.free_index % 3 == 1
+    share = np.array([np.sum(np.abs(vec[: fs.n][axial, k]) ** 2)
+                      / np.sum(np.abs(vec[: fs.n, k]) ** 2) for k in range(ev.size)])
+    pick = [k for k in np.argsort(np.abs(ev)) if ev[k].imag > 0 and share[k] > 0.9]
+    return ev[pick[0]]
+
+
+@pytest.mark.parametrize("law", ["outflow", "prescribed"])
+def test_outlet_laws_share_the_flutter_boundary_and_differ_on_the_axial_modes(law):
+    """The laws coincide on the lateral dynamics (no outflow change at first order in a
+    lateral motion): the same u_cf at one node count to the refinement's noise.  On the
+    axial modes the outflow's thrust fall (2 rho U phi_dot), the velocity term and the
+    outlet pressure's fall cancel: neutral to round-off under ``outflow``; under
+    ``prescribed`` the velocity term alone damps them at a rate of order sqrt(beta) u.
+    A law without its pressure term makes the mode grow (+0.56 u): it fails the first."""
+    from vibench._stability import refine_critical
+
+    beta, u = 0.2, 1.0
+    case = CantileverFlutter(17, beta=beta, outlet_law=law)
+    other = CantileverFlutter(17, beta=beta, outlet_law="prescribed")
+    u_c = refine_critical(case.spectrum, None)[0]
+    assert abs(u_c / refine_critical(other.spectrum, None)[0] - 1.0) <= 1e-9
+    lam = _lowest_axial_mode(case, u)
+    if law == "outflow":
+        assert abs(lam.real) <= 1e-9 * abs(lam), lam
+    else:
+        assert lam.real < -0.1 * np.sqrt(beta) * u, lam

@@ -182,6 +182,22 @@ def _build_linear_matrices(model: AbstractModel):
     return run
 
 
+#: a mode is neutral where its real part is below this fraction of its |eigenvalue|
+#: (the eigenvalue solver's round-off, relative to the mode's own size)
+NEUTRAL_TOL = 1e-9
+
+
+def leading_index(ev: np.ndarray) -> int:
+    """The index of the leading eigenvalue: the largest real part among the modes that
+    are not neutral, or among all where every mode is (a conservative system below its
+    boundary).  A neutral mode the flow does not touch (an extensible tube's axial
+    modes under the outflow law, a 3-D tube's torsion) would otherwise stand, at round-
+    off, for a damped flutter mode below the boundary."""
+    live = np.abs(ev.real) > NEUTRAL_TOL * np.abs(ev)
+    pool = np.nonzero(live)[0] if live.any() else np.arange(ev.size)
+    return int(pool[np.argmax(ev.real[pool])])
+
+
 #: how many slow modes a refined crossing is looked for among: the bending modes of both
 #: planes of a 3-D tube up to the fifth or sixth, far below the shear-rotation modes
 SLOW_MODES = 12
@@ -284,11 +300,12 @@ class FlowSpectrum:
         """Leading eigenvalue among the ``modes`` slowest modes (smallest |lambda|).
 
         What a smooth initial deflection excites and a run's growth rate is
-        compared with; the fast axial and shear modes are left out.
+        compared with; the fast axial and shear modes are left out, and so are
+        neutral modes that the flow leaves alone (``leading_index``).
         """
         ev = self.eigenvalues(u)
         slow = ev[np.argsort(np.abs(ev))[: 2 * modes]]
-        return complex(slow[np.argmax(slow.real)])
+        return complex(slow[leading_index(slow)])
 
     def conservative(self) -> bool:
         """The flow term ``u C1`` has no symmetric part (zero, or gyroscopic)."""
@@ -486,6 +503,30 @@ def refine_critical(fs: FlowSpectrum, guess: float | None, u_max: float = U_MAX,
             u_c = float(brentq(square, lo, hi, xtol=1e-14,
                                rtol=max(rel, 4 * np.finfo(float).eps)))
             return u_c, 0.0, "divergence"
+    elif conservative:
+        # a coalescence (Beck's column): two pairs +-i omega_1, +-i omega_2 meet and split
+        # into +-a +-i b.  With mu = lambda^2 of the upper half plane's eigenvalues, the
+        # pair's discriminant (mu_1 - mu_2)^2 is real, positive below ((omega_2^2 -
+        # omega_1^2)^2), negative above ((2 i Im mu)^2), smooth through the crossing and
+        # well conditioned there (the eigenvalues of a perturbed Jordan block are not,
+        # their discriminant is): Brent's method on it
+        target = growth(hi)[1] ** 2
+
+        def discriminant(u):
+            ev = fs.slow(u, SLOW_MODES)
+            mu = ev[ev.imag > 0] ** 2
+            near = mu[np.argsort(np.abs(mu - target))[:2]]
+            return float(((near[0] - near[1]) ** 2).real)
+
+        if discriminant(lo) > 0 > discriminant(hi):
+            from scipy.optimize import brentq
+
+            u_c = float(brentq(discriminant, lo, hi, xtol=1e-14,
+                               rtol=max(rel, 4 * np.finfo(float).eps)))
+            ev = fs.slow(u_c, SLOW_MODES)
+            mu = ev[ev.imag > 0] ** 2
+            near = mu[np.argsort(np.abs(mu - target))[:2]]
+            return u_c, float(np.sqrt(-np.mean(near).real)), "flutter"
     while hi - lo > rel * hi:
         mid = 0.5 * (lo + hi)
         if growth(mid)[0] > 0:

@@ -41,15 +41,40 @@ Lagrangian, so supported pipes stay conservative.  With it the straight,
 unstretched tube with uniform flow is an equilibrium for every support, and
 the linearization is Paidoussis' equation (the tests check it against sec. 8).
 
-Open outlet.  Benjamin's force on the outlet node, ``-M U (r_dot_L + U
-d1(theta_L))`` with the prescribed flow's ``M U`` and ``M U^2``, enters by
-Lagrange-d'Alembert (Marsden & West 2001, sec. 3); ``d1`` is the node's
-director (the tangent, to within the shear strain), a nodal quantity, so the
-follower part keeps the spatial order.  Evaluating it instead at the outlet's
-own flux ``Phi_L`` makes the thrust fall as the tube extends, which feeds
-every axial mode (measured: growth rate about ``0.56 u`` at 64 nodes, far
-below the lateral threshold): an effect of the extensible model outside the
-classical theory, which we leave out.
+Open outlet.  Benjamin's force on the outlet node, ``-rho Phi_L (r_dot_L +
+w_L d1(theta_L))``, enters by Lagrange-d'Alembert (Marsden & West 2001,
+sec. 3); ``d1`` is the node's director (the tangent, to within the shear
+strain), a nodal quantity, so the follower part keeps the spatial order.  With
+it, the pressure of an ambient static pressure at the outlet, ``rho w_L^2 /
+2`` (Bernoulli), replaces the action's ``rho U^2 / 2``: its difference does
+virtual work on the tube's volume (as a force on the outlet label, which the
+constraints make the volume).  ``outlet_law`` says what ``Phi_L`` and the
+exit speed ``w_L = Phi_L / A_L`` are:
+
+- ``outflow`` (the default): the model's own, ``Phi_L = U - phi_dot_L`` through
+  the outlet segment's section ``A_L``: the momentum that leaves is the
+  fluid's (``stretch3``'s law; that case keeps the seed's Lagrangian, without
+  the ambient-pressure term, whose equilibria it reproduces);
+- ``prescribed``: the inflow's ``U`` through ``A0``, ``rho Phi_L = sqrt(beta) u``,
+  ``rho Phi_L w_L = u^2``.
+
+The two coincide on an inextensible tube of constant section (``phi_dot_L =
+0``), so the classical boundaries are the same under both (the tests check
+it).  On an extensible tube they differ at first order in the outlet's axial
+motion: as the tube stretches, the fluid filling it lowers the outflow, and the
+thrust falls by ``2 rho U phi_dot_L``; the velocity term ``-rho U r_dot_L`` and
+the outlet pressure's fall ``rho U phi_dot_L`` cancel it, so under
+``outflow`` the axial modes exchange no energy with the flow to first order
+(the cantilever's linearization: largest real part 9e-11, round-off, at 65
+nodes and u = 5), while ``prescribed`` leaves the thrust term out and damps
+them (largest real part -8e-5 there).  On ``collapsible-tube`` the outflow's
+momentum flux runs between 0.78 and 1.25 times the prescribed one over the
+default run, and the tip moves up to 0.016 L apart by t = 1: ``outflow`` is
+the default because it is the model's own momentum balance and adds no
+damping the model does not have; ``prescribed`` is kept for comparison.
+(Thrust from the model's flux without the matching pressure makes every axial
+mode grow, at about ``0.56 u`` at 64 nodes: the pressure term is what keeps
+the law consistent.)
 
 Supports: the inlet is ``clamped`` (node 0 fixed: inflow from a fixed nozzle)
 or ``pinned``; the outlet ``free`` (open, with Benjamin's force), ``pinned``
@@ -73,7 +98,16 @@ from vibench._interfaces import AbstractModel
 
 INLETS = ("clamped", "pinned")
 OUTLETS = ("free", "pinned", "clamped")
+#: what an open outlet's force and pressure are evaluated with (module docstring)
+OUTLET_LAWS = ("prescribed", "outflow")
 _FIXED = {"clamped": (0, 1, 2), "pinned": (1, 2), "free": ()}
+
+
+def _outflow(rho, rho_u, rho_u2, rate, area):
+    """``(rho Phi, rho Phi^2 / A, rho Phi^2 / (2 A^2))`` of the outflow ``Phi = U - rate``
+    through an outlet section ``A``, from the coefficients (finite at ``beta = 0``)."""
+    flux2 = rho_u2 - 2.0 * rho_u * rate + rho * rate**2
+    return rho_u - rho * rate, flux2 / area, 0.5 * flux2 / area**2
 
 
 def flow_coefficients(prm):
@@ -87,10 +121,13 @@ class PlanarTube(AbstractModel):
     free: ClassVar[bool] = False
 
     def __init__(self, nodes: int, inlet: str = "clamped", outlet: str = "free",
-                 labels: bool = True):
+                 labels: bool = True, outlet_law: str = "outflow"):
         if inlet not in INLETS or outlet not in OUTLETS:
             raise ValueError(f"inlet in {INLETS}, outlet in {OUTLETS}; got {inlet}, {outlet}")
+        if outlet_law not in OUTLET_LAWS:
+            raise ValueError(f"outlet_law in {OUTLET_LAWS}; got {outlet_law!r}")
         self.nodes, self.inlet, self.outlet, self.labels = int(nodes), inlet, outlet, labels
+        self.outlet_law = outlet_law
         n = self.nodes
         fixed = [3 * 0 + c for c in _FIXED[inlet]] + [3 * (n - 1) + c for c in _FIXED[outlet]]
         self.fixed = np.array(sorted(fixed), dtype=int)
@@ -107,7 +144,8 @@ class PlanarTube(AbstractModel):
         return self.n_rod + (self.nodes - 1 if self.labels else 0)
 
     def static_key(self) -> tuple:
-        return (type(self).__name__, self.nodes, self.inlet, self.outlet, self.labels)
+        return (type(self).__name__, self.nodes, self.inlet, self.outlet, self.labels,
+                self.outlet_law)
 
     def blocks(self):
         """Node k: its free coordinates, its label (k >= 1), the multiplier of segment k - 1.
@@ -221,19 +259,46 @@ class PlanarTube(AbstractModel):
         phi = jnp.concatenate([jnp.zeros(1), q[self.n_rod:]])
         return (phi[1:] - phi[:-1]) / self.h - self.volumes(g, prm)
 
+    def outflow(self, q, v, prm):
+        """``(rho Phi_L, rho Phi_L w_L, p_L)`` at the outlet: the mass flux, the momentum
+        flux (``w_L = Phi_L / A_L`` the exit speed relative to the tube) and the
+        pressure ``rho w_L^2 / 2`` that an ambient static pressure puts there, by the
+        case's outlet law: the prescribed flow's (``Phi_L = U``, ``A_L = A0``) or the
+        model's own outflow."""
+        rho, rho_u, rho_u2 = self._coefficients(prm)
+        if self.outlet_law == "prescribed":
+            return rho_u, rho_u2, 0.5 * rho_u2
+        g, gdot = self.rod(q), self.rod_rate(v)
+        big_q, _, rate = self._label_state(q, v, g, gdot, prm)
+        stretch = jnp.linalg.norm(g[-1, 1:] - g[-2, 1:]) / self.h
+        return _outflow(rho, rho_u, rho_u2, rate, big_q[-1] / stretch)
+
     def outlet_force(self, q, v, prm):
         """Benjamin's force on the outlet node, (fx, fy)."""
         g, gdot = self.rod(q), self.rod_rate(v)
-        _, rho_u, rho_u2 = self._coefficients(prm)
+        flux, momentum, _ = self.outflow(q, v, prm)
         d1 = jnp.stack([jnp.cos(g[-1, 0]), jnp.sin(g[-1, 0])])
-        return -rho_u * gdot[-1, 1:] - rho_u2 * d1
+        return -flux * gdot[-1, 1:] - momentum * d1
 
     def force(self, q, v, prm):
         if self.outlet != "free":
             return jnp.zeros_like(q)
         full = jnp.zeros((self.nodes, 3)).at[-1, 1:].set(self.outlet_force(q, v, prm))
         rod = full.reshape(-1)[self.free_index]
-        return jnp.concatenate([rod, jnp.zeros(q.size - self.n_rod)])
+        out = jnp.concatenate([rod, jnp.zeros(q.size - self.n_rod)])
+        if self.outlet_law == "prescribed":  # its pressure is the Lagrangian's term
+            return out
+        # the outflow's pressure less the Lagrangian's rho U^2 / 2: its virtual work on
+        # the tube's volume V, which the constraints make the outlet label's (sum_i h Q_i
+        # = phi_L): on the label, a force local to the outlet's block (on V(q) it would
+        # couple every node to the outlet and break the Newton matrix's band); the two
+        # differ by a sum of constraint gradients, which the multipliers take up
+        _, _, rho_u2 = self._coefficients(prm)
+        extra = self.outflow(q, v, prm)[2] - 0.5 * rho_u2
+        if self.labels:
+            return out.at[-1].add(extra)
+        grad = jax.grad(lambda qq: self.h * jnp.sum(self.volumes(self.rod(qq), prm)))(q)
+        return out + extra * grad
 
     # --- states ---------------------------------------------------------------
     def state(self, g, gdot, prm):
@@ -249,7 +314,8 @@ class PlanarTube(AbstractModel):
         return np.asarray(q), np.asarray(v)
 
     def reduced(self) -> PlanarTube:
-        return PlanarTube(self.nodes, self.inlet, self.outlet, labels=False)
+        return PlanarTube(self.nodes, self.inlet, self.outlet, labels=False,
+                          outlet_law=self.outlet_law)
 
     def rotation_coordinates(self) -> np.ndarray:
         """The free nodes' angles (``theta`` of ``(theta, x, y)``); labels are not."""

@@ -25,9 +25,14 @@ schemes, ``Q_i = F_i = A(Omega_i, Gamma_i) |Gamma_i|``, with the area law
 
     A = A0 |Gamma|^(-2 nu) / (1 + chi (Omega_2^2 + Omega_3^2))
 
-``nu``: the wall's Poisson ratio (a stretched tube narrows); ``chi``: the
-section's flattening under bending (Brazier's ovalization, to lowest order
-in the curvature).  ``nu = chi = 0`` is a constant section.  Kinetic energy
+``nu``: the wall's Poisson ratio (a stretched tube narrows); ``chi``: a
+phenomenological loss of section under bending, quadratic in the curvature.
+It is not Brazier's ovalization: a thin wall that keeps its perimeter and
+flattens to an ellipse of semi-axes ``a (1 -+ zeta)``, with ``zeta`` of order
+``kappa^2`` (Brazier 1927), loses area ``pi a^2 zeta^2``, of order ``kappa^4``;
+the quadratic law stands for a compliant section (a wall that gives under the
+bending pressure), a modelling choice of this suite.  ``nu = chi = 0`` is a
+constant section.  Kinetic energy
 of the fluid: lumped, at the segment's mean relative speed; its coefficients
 ``rho = beta``, ``rho U = sqrt(beta) u``, ``rho U^2 = u^2`` (physics.md sec. 8).
 
@@ -37,10 +42,10 @@ Configurations (``ends``):
   SE(3) momentum maps: linear ``sum p_r`` and angular ``sum r x p_r +
   Lambda pi``.
 - ``clamped-free``: the cantilever; node 0 clamped at the origin along
-  ``E1``; the outlet open, with Benjamin's force ``-M U (r_dot_L + U d1_L)``
-  by Lagrange-d'Alembert and the ambient-pressure term ``rho U^2 / 2 V`` of
-  ``tube2d``.  Gravity ``gamma E1`` (the tube hangs along ``E1``) acts on tube
-  and fluid.
+  ``E1``; the outlet open, with Benjamin's force ``-rho Phi_L (r_dot_L + w_L
+  d1_L)`` by Lagrange-d'Alembert and the ambient outlet pressure, by the outlet
+  law of ``tube2d`` (``outflow``, the default, or ``prescribed``).  Gravity
+  ``gamma E1`` (the tube hangs along ``E1``) acts on tube and fluid.
 - ``ring``: a closed loop, ``N`` nodes and ``N`` segments (node ``N`` is node
   0), natural curvature ``2 pi / L`` about ``E3``, fluid circulating with no
   inlet: labels ``psi_0 .. psi_N-1`` with ``psi_N = psi_0 + V`` (``V`` the
@@ -62,7 +67,7 @@ import numpy as np
 
 from vibench import _lie
 from vibench._interfaces import AbstractModel
-from vibench.models.tube2d import flow_coefficients
+from vibench.models.tube2d import OUTLET_LAWS, _outflow, flow_coefficients
 
 ENDS = ("free-free", "clamped-free", "ring")
 E1 = np.array([1.0, 0.0, 0.0])
@@ -73,9 +78,12 @@ class SpatialTube(AbstractModel):
     lie: ClassVar[bool] = True
 
     def __init__(self, nodes: int, ends: str = "clamped-free", fluid: bool = True,
-                 labels: bool = True):
+                 labels: bool = True, outlet_law: str = "outflow"):
         if ends not in ENDS:
             raise ValueError(f"ends in {ENDS}; got {ends!r}")
+        if outlet_law not in OUTLET_LAWS:
+            raise ValueError(f"outlet_law in {OUTLET_LAWS}; got {outlet_law!r}")
+        self.outlet_law = outlet_law
         if not labels and ends != "clamped-free":
             raise ValueError("the reduced (label-free) model is the cantilever's")
         self.nodes, self.ends, self.fluid = int(nodes), ends, bool(fluid)
@@ -107,7 +115,8 @@ class SpatialTube(AbstractModel):
         return 7 * self.moving + self.n_labels
 
     def static_key(self) -> tuple:
-        return (type(self).__name__, self.nodes, self.ends, self.fluid, self.labels)
+        return (type(self).__name__, self.nodes, self.ends, self.fluid, self.labels,
+                self.outlet_law)
 
     def h(self, prm):
         return prm["length"] / self.segments
@@ -239,7 +248,9 @@ class SpatialTube(AbstractModel):
         return jnp.asarray(w)
 
     def section(self, omega, stretch, prm):
-        """Area law A(Omega, |Gamma|) = A0 |Gamma|^(-2 nu) / (1 + chi |Omega_bending|^2)."""
+        """Area law A(Omega, |Gamma|) = A0 |Gamma|^(-2 nu) / (1 + chi |Omega_bending|^2):
+        Poisson narrowing and the phenomenological quadratic bending loss (module
+        docstring: not Brazier's, which is quartic)."""
         bend2 = omega[:, 1] ** 2 + omega[:, 2] ** 2
         return stretch ** (-2.0 * prm["nu"]) / (1.0 + prm["chi"] * bend2)
 
@@ -337,18 +348,52 @@ class SpatialTube(AbstractModel):
         """``psi_0 .. psi_N`` with ``psi_N = psi_0 + V``."""
         return jnp.concatenate([lab, lab[:1] + prm["volume"]])
 
+    def outflow(self, q, v, prm):
+        """``(rho Phi_L, rho Phi_L w_L, p_L)`` at the outlet by the outlet law
+        (``vibench.models.tube2d.PlanarTube.outflow``)."""
+        rho, rho_u, rho_u2 = self._coefficients(prm)
+        if self.outlet_law == "prescribed":
+            return rho_u, rho_u2, 0.5 * rho_u2
+        quat, r = self.nodes_of(q)
+        h = self.h(prm)
+        if self.labels:
+            _, lab = self._split(q, 7)
+            _, lab_rate = self._split(v, 6)
+            big_q = (lab[-1] - (lab[-2] if self.n_labels > 1 else 0.0)) / h
+            rate = lab_rate[-1]
+        else:  # the labels from the constraint, their rates from its time derivative
+            omega, rdot = self.rates_of(v)
+            vols, fdot = self.q_jvp(lambda qq: self.volumes(*self.nodes_of(qq), prm), q,
+                                    self.rates_to_tangent(omega, rdot))
+            big_q, rate = vols[-1], h * jnp.sum(fdot)
+        stretch = jnp.linalg.norm(r[-1] - r[-2]) / h
+        return _outflow(rho, rho_u, rho_u2, rate, big_q / stretch)
+
     def outlet_force(self, q, v, prm):
         """Benjamin's force on the outlet node (spatial vector)."""
         quat, _ = self.nodes_of(q)
         _, rdot = self.rates_of(v)
-        _, rho_u, rho_u2 = self._coefficients(prm)
-        return -rho_u * rdot[-1] - rho_u2 * _lie.rotate(quat[-1], jnp.asarray(E1))
+        flux, momentum, _ = self.outflow(q, v, prm)
+        return -flux * rdot[-1] - momentum * _lie.rotate(quat[-1], jnp.asarray(E1))
 
     def force(self, q, v, prm):
         if self.closed:
             return jnp.zeros_like(v)
         f = jnp.zeros((self.moving, 6)).at[-1, 3:].set(self.outlet_force(q, v, prm))
-        return jnp.concatenate([f.reshape(-1), jnp.zeros(self.n_labels)])
+        out = jnp.concatenate([f.reshape(-1), jnp.zeros(self.n_labels)])
+        if self.outlet_law == "prescribed":
+            return out
+        # the outflow's pressure less the Lagrangian's, on the outlet label (labelled) or
+        # on the tube's volume (reduced), as in tube2d
+        _, _, rho_u2 = self._coefficients(prm)
+        extra = self.outflow(q, v, prm)[2] - 0.5 * rho_u2
+        if self.labels:
+            return out.at[-1].add(extra)
+        import jax
+
+        vol = lambda e: self.h(prm) * jnp.sum(  # noqa: E731
+            self.volumes(*self.nodes_of(self.retract(q, e)), prm))
+        return out + extra * jax.grad(vol)(self.tangent_zeros())
 
     # --- momentum maps ----------------------------------------------------------
     def momentum_maps(self, q, p, prm):
@@ -409,7 +454,8 @@ class SpatialTube(AbstractModel):
         return quat, r
 
     def reduced(self) -> SpatialTube:
-        return SpatialTube(self.nodes, self.ends, self.fluid, labels=False)
+        return SpatialTube(self.nodes, self.ends, self.fluid, labels=False,
+                           outlet_law=self.outlet_law)
 
     def transverse_index(self) -> np.ndarray:
         """Positions in the tangent vector of the moving nodes' y velocities/displacements."""

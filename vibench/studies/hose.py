@@ -113,8 +113,11 @@ class Section(AbstractStudy):
         from vibench import _plotting as plots
 
         blocks: list = [
-            Para("The section narrows as the tube stretches and flattens as it bends, "
-                 "`A = A0 |Gamma|^(-2 nu) / (1 + chi (Omega_2^2 + Omega_3^2))`. The variational "
+            Para("The section narrows as the tube stretches and gives under bending, "
+                 "`A = A0 |Gamma|^(-2 nu) / (1 + chi (Omega_2^2 + Omega_3^2))` (a "
+                 "phenomenological bending loss, quadratic in the curvature: not Brazier's "
+                 "ovalization, whose perimeter-preserving flattening loses area at order "
+                 "kappa^4; vibench/models/tube3d.py). The variational "
                  "schemes solve the volume constraint `Q = A |Gamma|` in every step; the "
                  "baselines hold it at acceleration level only, so their residual drifts."),
             Table(rp.present(rows, SECTION_COLUMNS))]
