@@ -94,6 +94,6 @@ def richardson(h: Sequence[float], f: Sequence[float], noise: float = 0.0) -> Ex
         return Extrapolated(f[-1], last, None, False, f[-1])
     r = (h[-2] / h[-1]) ** p
     floor = noise * (1.0 + 2.0 / (r - 1.0))
-    p_prev, before = triple(n - 1) if n >= 3 else (None, None)
+    before = triple(n - 1)[1] if n >= 3 else None
     error = abs(value - before) if before is not None else abs(value - f[-1])
     return Extrapolated(value, max(error, floor), p, True, f[-1])

@@ -458,8 +458,10 @@ def _run_extrapolate(cell: Cell, case: AbstractCase) -> tuple[dict[str, Any], pd
     row = _base_row(cell, case, None, None)
     start = time.perf_counter()
     try:
-        out = st.stability_ladder(cell.case, dict(cell.params), st.node_ladder(case.nodes),
-                                  st.BENCH_STIFFNESS)
+        # an SE(3) linearization compiles once per node count (about 13 s): three rungs
+        rungs = 3 if case.model.lie else 4
+        out = st.stability_ladder(cell.case, dict(cell.params),
+                                  st.node_ladder(case.nodes, rungs), st.BENCH_STIFFNESS)
     except Exception as err:
         _failed(row, err, "extrapolate")
     else:

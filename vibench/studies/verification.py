@@ -1,4 +1,4 @@
-"""Study ``verification``: every published value of the planar tubes against the model's limit.
+"""Study ``verification``: every reference value of the tubes against the model's limit.
 
 Each cell runs the linear theory of one case over a node ladder (17, 33, 65, 129
 nodes: ``vibench._stability.node_ladder``) and a regularization ladder (``EA``,
@@ -7,7 +7,11 @@ shear-rigid limit that the classical equation describes), and extrapolates each
 value by Richardson (``vibench._extrapolate``: the observed orders and the error
 rule are stated there).  The table sets each limit, with its error estimate,
 against the reference of physics.md sec. 8 and says whether the reference lies
-within the error bar (plus the reference's own rounding).  References are checks:
+within the error bar (plus the reference's own rounding).  The hanging hose
+(``garden-hose-3d``, 9, 17, 33 nodes, stiffness from its ``EA = GA = 1e4``,
+``rhoI = 1e-4``) is set against the independent Galerkin solution of
+Paidoussis' hanging-pipe equation (``vibench._hanging``), whose own
+mode-count error stands as the reference's rounding.  References are checks:
 nothing is fitted to them.
 """
 
@@ -27,6 +31,12 @@ from vibench._study import AbstractStudy, Plan
 
 FINEST = 129
 QUICK_FINEST = 33
+#: the hanging hose (``garden-hose-3d``): an SE(3) linearization compiles once per node
+#: count (about 13 s cold), so its ladder is 9, 17, 33 nodes
+HOSE_FINEST = 33
+#: the hanging hose's setup in the bench, the case's own gravity and mass ratio (the
+#: tests check gamma = 100, beta = 0.5; ``vibench stability --extrapolate`` runs any)
+HANGING = (("beta", 0.2), ("gravity", 10.0), ("u", 0.0))
 BETAS = (0.0, 0.1, 0.2, 0.5, 0.8)
 #: the mass ratio whose row also carries the cantilever's frequencies at u = 0
 FREQUENCY_BETA = 0.2
@@ -40,6 +50,16 @@ def _setups() -> list[tuple[str, tuple]]:
 
 def _checks(case: str, params: dict) -> list[tuple[str, str, float, float, str]]:
     """``(what, quantity, reference, its rounding, source)`` for one cell's setup."""
+    if case == "garden-hose-3d":
+        from vibench._hanging import limit
+
+        beta, gamma = float(params["beta"]), float(params["gravity"])
+        theory = limit(beta, gamma)
+        what = f"hanging hose, gamma = {gamma:g}, beta = {beta:g}"
+        source = ("Paidoussis' hanging-pipe equation, Galerkin on 12-24 clamped-free beam "
+                  "modes (vibench/_hanging.py), its mode-count error as the rounding")
+        return [(what, q, theory[q]["value"], theory[q]["error"], source)
+                for q in ("u_critical", "omega_critical")]
     if case == "cantilever-flutter":
         beta = float(params["beta"])
         ref = refs.cantilever_flutter()
@@ -110,21 +130,29 @@ class Verification(AbstractStudy):
 
     def cells(self, plan: Plan) -> list[Cell]:
         finest = QUICK_FINEST if plan.quick else FINEST
-        return [Cell(case, None, nodes=finest, params=params, task="extrapolate",
-                     study=self.name) for case, params in _setups() if plan.has_case(case)]
+        out = [Cell(case, None, nodes=finest, params=params, task="extrapolate",
+                    study=self.name) for case, params in _setups() if plan.has_case(case)]
+        # the quick grid (the test session's gate) leaves the SE(3) ladder to the tests
+        if not plan.quick and plan.has_case("garden-hose-3d"):
+            out.append(Cell("garden-hose-3d", None, nodes=HOSE_FINEST, params=HANGING,
+                            task="extrapolate", study=self.name))
+        return out
 
     def blocks(self, rows, store):
         table = verification_table(rows)
         if table.empty:
             return [*rp.failure_blocks(rows)]
-        ladder = "17, 33, 65, 129" if (rp.floats(rows, "nodes") == FINEST).all() else (
-            ", ".join(str(int(n)) for n in sorted(set(rp.floats(rows, "nodes")))) + " (finest)")
+        planar = rows[rows["case"] != "garden-hose-3d"]
+        ladder = "17, 33, 65, 129" if (rp.floats(planar, "nodes") == FINEST).all() else (
+            ", ".join(str(int(n)) for n in sorted(set(rp.floats(planar, "nodes")))) + " (finest)")
         held = int(table["within"].sum())
         worst = table["rel. difference"].abs().max()
         text = (f"Richardson limits over nodes {ladder} and stiffness factors 1, 4, 16 "
                 f"(EA, GA times, rhoI divided by the factor, from the cases' EA = GA = 1e5, "
                 f"rhoI = 1e-5): {held} of {len(table)} references within the error estimate "
                 f"(plus their own rounding); the largest relative difference is {worst:.2g}. "
+                "The hanging hose: nodes 9, 17, 33 from its EA = GA = 1e4, rhoI = 1e-4, "
+                "against the Galerkin solution of the hanging-pipe equation. "
                 "Error rule (vibench/_extrapolate.py): the change of the limit when the "
                 "finest node count is added, plus the stiffness extrapolation's (with three "
                 "stiffnesses, the size of its correction). `vibench stability --extrapolate` "
@@ -138,7 +166,8 @@ class Verification(AbstractStudy):
         held = int(table["within"].sum())
         rel = table["rel. difference"].abs()
         return [Para(
-            f"Verification (study `verification`): {held} of {len(table)} published values of "
-            "the planar pipe (flutter speeds and frequencies, divergence, frequencies at u = 0) "
+            f"Verification (study `verification`): {held} of {len(table)} reference values "
+            "(the planar pipe's published flutter speeds and frequencies, divergence and "
+            "frequencies at u = 0; the hanging hose's Galerkin solution) "
             "lie within the error estimate of the model's Richardson limit in nodes and "
             f"stiffness; relative differences from {rel.min():.1g} to {rel.max():.2g}.")]
