@@ -50,6 +50,15 @@ def tests(session):
 
 
 @nox.session
+def verify(session):
+    """The slow verification runs (``-m slow``): the 3-D hose against the hanging-pipe
+    equation, the SE(3) tube's temporal order for every scheme.  CI runs it after
+    ``tests``."""
+    install(session, "-e", ".[test]")
+    session.run("pytest", *WORKERS, "-m", "slow", *session.posargs, env=ENV | ONE_THREAD)
+
+
+@nox.session
 def peer(session):
     """The optional peer code (pyelastica): its own tests and its conformance checks.
 

@@ -271,6 +271,9 @@ class GardenHose3D(_Hose):
     #: whirling from a nonlinear tip deflection
     convergence: ClassVar[dict] = {"nodes": 4, "t_final": 3.5, "params": {
         "EA": 10.0, "GA": 10.0, "rhoI": 0.01, "u": 2.0, "amplitude": 0.1}}
+    #: its order ladder (a Dopri8 reference on SE(3) with labels, every scheme) costs
+    #: about 40 s of the test session: run by ``nox -s verify``
+    slow_checks: ClassVar[frozenset[str]] = frozenset({"temporal_order"})
 
     def deflection(self, s):
         shape = s**2

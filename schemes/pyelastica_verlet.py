@@ -294,6 +294,11 @@ class PyElasticaVerlet(AbstractScheme):
     def supports(self, case: AbstractCase) -> bool:
         return case.name == CASE and case.model.kind in self.model_kinds and available()
 
+    def unavailable(self) -> str | None:
+        return None if available() else (
+            "PyElastica is not installed; install the peer extra: pip install "
+            "'vibench[peer]' (or pip install pyelastica)")
+
     def solve(self, case, dt, steps, frames=201, rtol=None, atol=None, repeats=1,
               max_steps=None):
         import jax.numpy as jnp

@@ -422,3 +422,21 @@ def test_a_failing_case_evaluation_or_reference_is_a_failed_row(monkeypatch):
     monkeypatch.setattr(runner, "reference_solution", no_reference)
     row, _ = runner.run_cell(Cell("stretch3", "spacetime-vi", steps=20, reference=True))
     assert row["status"] == "failed" and row["reason"].startswith("reference:")
+
+
+@pytest.mark.xdist_group("stretch3")
+def test_a_long_wait_logs_what_is_still_running(tmp_path):
+    class Slow(SerialExecutor):
+        waited = 0
+
+        def wait(self, handles, timeout=None):
+            self.waited += 1
+            return [] if self.waited == 1 else super().wait(handles, timeout)
+
+    lines: list[str] = []
+    store = ResultStore(tmp_path)
+    engine = _Engine(store, Slow(), set(), code_version, 1, log=lines.append)
+    engine.run([Cell("stretch3", "spacetime-vi", steps=20, study="long")], [], 1)
+    assert any("still running" in line and "long/stretch3/spacetime-vi" in line
+               for line in lines), lines
+    assert engine.tally.statuses == {"ok": 1}

@@ -138,3 +138,53 @@ def test_interrupted_bench_resumes_without_recomputing_or_losing_cells(tmp_path)
 def test_stability_bad_input_exits_2(argv, allowed, capsys):
     assert main(["stability", *argv]) == 2
     assert allowed in capsys.readouterr().err
+
+
+def test_version_and_help_text_for_every_option(capsys):
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0 and capsys.readouterr().out.startswith("vibench ")
+    from vibench.cli import _parser
+
+    sub = next(a for a in _parser()._actions if a.dest == "command")
+    for name, parser in sub.choices.items():
+        for action in parser._actions:
+            if action.dest != "help":
+                assert action.help, f"vibench {name} {action.option_strings or action.dest}"
+
+
+@pytest.mark.parametrize("argv, hint", [
+    (["run", "--case", "free-rod-2", "--scheme", "spacetime-vi"], "did you mean 'free-rod-2d'"),
+    (["run", "--case", "free-rod-2d", "--scheme", "spacetime-v"], "did you mean 'spacetime-vi'"),
+    (["run", "--case", "free-rod-2d", "--scheme", "spacetime-vi", "--set", "EAA=1"],
+     "did you mean 'EA'"),
+    (["run", "--case", "supported-pipe", "--scheme", "spacetime-vi", "--set",
+      "ends=pinned-pined"], "did you mean 'pinned-pinned'"),
+    (["describe", "cantilever-fluter"], "did you mean 'cantilever-flutter'"),
+])
+def test_a_mistyped_name_or_key_gets_the_closest_match(argv, hint, capsys):
+    assert main(argv) == 2
+    assert hint in capsys.readouterr().err
+
+
+def test_describe_a_case_and_a_scheme(capsys):
+    assert main(["describe", "cantilever-flutter", "--json"]) == 0
+    case = json.loads(capsys.readouterr().out)
+    assert case["parameters"]["beta"]["allowed"] == "[0, 0.99]"
+    assert case["parameters"]["outlet_law"]["allowed"] == "prescribed, outflow"
+    assert case["nodes"]["default"] == 16 and "spacetime-vi" in case["schemes"]
+    assert main(["describe", "spacetime-vi", "--json"]) == 0
+    scheme = json.loads(capsys.readouterr().out)
+    assert scheme["temporal_order"] == 2 and scheme["symplectic"] is True
+    assert "free-rod-2d" in scheme["cases"]
+    assert {"linear_momentum", "angular_momentum"} <= set(scheme["conserves"]["free-rod-2d"])
+    assert main(["describe", "free-rod-2d"]) == 0  # the human form
+    assert "default_dt" in capsys.readouterr().out
+
+
+def test_a_missing_peer_says_how_to_install_it(monkeypatch, capsys):
+    from vibench.schemes import pyelastica_verlet
+
+    monkeypatch.setattr(pyelastica_verlet, "available", lambda: False)
+    assert main(["run", "--case", "free-rod-2d", "--scheme", "pyelastica-verlet"]) == 2
+    assert "pip install 'vibench[peer]'" in capsys.readouterr().err

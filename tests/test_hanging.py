@@ -36,6 +36,7 @@ def test_gravity_raises_the_critical_speed_and_converges_in_modes():
     assert all(x["error"] < 1e-4 * x["value"] for x in u), u
 
 
+@pytest.mark.slow  # about 50 s: nox -s verify (the bench's verification study runs gamma 10)
 @pytest.mark.xdist_group("garden-hose-3d")
 def test_the_3d_hose_extrapolates_to_the_hanging_pipe(capsys):
     # the hardest of gamma = 10, 100 and beta = 0.2, 0.5 (all four agree, see the issue

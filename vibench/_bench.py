@@ -68,6 +68,10 @@ def studies(names=None) -> list[AbstractStudy]:
             if chosen is None or n in chosen]
 
 
+#: with nothing finished for this long, the bench says what is still running
+HEARTBEAT_S = 60.0
+
+
 def _batch_key(cell: Cell) -> tuple:
     return (cell.task, cell.case, cell.scheme or "", cell.nodes or 0)
 
@@ -90,6 +94,8 @@ class Tally:
     ran: int = 0
     skipped_duplicates: int = 0
     failed: int = 0
+    #: rows by status (ok, unstable, failed)
+    statuses: Counter = dataclasses.field(default_factory=Counter)
     compile_s: float = 0.0
     run_s: float = 0.0
     #: compile time of the warm runs (their rows are dropped)
@@ -155,7 +161,14 @@ class _Engine:
                     flying.append(self._submit(item))
             if not flying:
                 continue
-            for h in self.executor.wait(flying):
+            done = self.executor.wait(flying, timeout=HEARTBEAT_S)
+            if not done:  # a long cell or search round: say what is still running
+                names = sorted({f"{c.study}/{c.case}/{c.scheme or 'linear theory'}"
+                                for h in flying for c in h.cells})  # type: ignore[attr-defined]
+                self.log(f"vibench bench: still running after "
+                         f"{time.perf_counter() - self.t0:.0f} s: " + ", ".join(names[:4])
+                         + (f" and {len(names) - 4} more" if len(names) > 4 else ""))
+            for h in done:
                 flying.remove(h)
                 self._receive(h)
                 k = h.tag
@@ -220,6 +233,7 @@ class _Engine:
         t = self.tally
         t.ran += 1
         t.failed += row.get("status") != "ok"
+        t.statuses[str(row.get("status"))] += 1
         t.compile_s += row.get("compile_time_s") or 0.0
         t.run_s += row.get("wall_time_s") or 0.0
         elapsed = time.perf_counter() - self.t0
@@ -344,7 +358,8 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
             log(f"vibench bench: {retired} stored rows are no longer in the grid: moved to "
                 f"{ResultStore.RETIRED}")
     tally = engine.tally
-    log(f"vibench bench: {tally.ran} cells run ({tally.failed} not ok, "
+    counts = ", ".join(f"{n} {k}" for k, n in sorted(tally.statuses.items())) or "none"
+    log(f"vibench bench: {tally.ran} cells run ({counts}; "
         f"{tally.skipped_duplicates} duplicates skipped) in {time.perf_counter() - t_start:.0f} s"
         f": compile {tally.compile_s:.0f} s, run {tally.run_s:.0f} s"
         + (f" (and {tally.warm_s:.0f} s compiling the timing studies' executables ahead)"

@@ -56,8 +56,9 @@ class Executor(abc.ABC):
     def submit(self, payload: str, tag: Any = None) -> Handle: ...
 
     @abc.abstractmethod
-    def wait(self, handles: list[Handle]) -> list[Handle]:
-        """Block until at least one of ``handles`` is done; return the done ones."""
+    def wait(self, handles: list[Handle], timeout: float | None = None) -> list[Handle]:
+        """Block until at least one of ``handles`` is done, or ``timeout`` seconds have
+        passed; return the done ones (none after a timeout)."""
 
     def close(self) -> None:  # noqa: B027  (most executors hold nothing to close)
         return None
@@ -82,7 +83,7 @@ class SerialExecutor(Executor):
             h.error = err
         return h
 
-    def wait(self, handles):
+    def wait(self, handles, timeout=None):
         return [h for h in handles if h.done]
 
 
@@ -119,11 +120,11 @@ class PoolExecutor(Executor):
         h.tries += 1
         h.future = self._pool.submit(run_batch, h.payload)
 
-    def wait(self, handles):
+    def wait(self, handles, timeout=None):
         pending = {h.future: h for h in handles if not h.done}
         if not pending:
             return [h for h in handles if h.done]
-        done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+        done, _ = cf.wait(pending, timeout=timeout, return_when=cf.FIRST_COMPLETED)
         broken = False
         for fut in done:
             h = pending[fut]
@@ -177,12 +178,15 @@ class DaskExecutor(Executor):
                                        retries=RETRIES)
         return h
 
-    def wait(self, handles):
+    def wait(self, handles, timeout=None):
         from distributed import wait
 
         pending = {h.future: h for h in handles if not h.done}
         if pending:
-            done = wait(list(pending), return_when="FIRST_COMPLETED").done
+            try:
+                done = wait(list(pending), timeout=timeout, return_when="FIRST_COMPLETED").done
+            except TimeoutError:
+                done = set()
             for fut in done:
                 h = pending[fut]
                 try:

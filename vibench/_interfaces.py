@@ -38,6 +38,14 @@ class BadInput(ValueError):
     """
 
 
+def did_you_mean(name: str, options) -> str:
+    """``"; did you mean 'x'?"`` for the closest of ``options`` to a mistyped ``name``."""
+    import difflib
+
+    close = difflib.get_close_matches(str(name), [str(o) for o in options], n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
 @dataclasses.dataclass(frozen=True)
 class Parameter:
     """A case parameter: default value, meaning with units, and allowed range."""
@@ -55,7 +63,8 @@ class Parameter:
         if self.choices is not None:
             if value not in self.choices:
                 raise BadInput(f"parameter {name}={value!r} is not allowed; allowed: "
-                               f"{', '.join(self.choices)} ({self.doc})")
+                               f"{', '.join(self.choices)} ({self.doc})"
+                               + did_you_mean(value, self.choices))
             return str(value)
         if isinstance(value, str):
             raise BadInput(f"parameter {name}={value!r} must be a number ({self.doc})")
@@ -397,6 +406,9 @@ class AbstractCase(abc.ABC):
     convergence: ClassVar[dict] = {}
     #: a small, soft setup for smoke runs (nodes, params); default: ``convergence``
     smoke: ClassVar[dict | None] = None
+    #: conformance checks of this case too slow for the default test session (marked
+    #: ``slow``: ``nox -s verify`` runs them)
+    slow_checks: ClassVar[frozenset[str]] = frozenset()
     #: which diagnostics apply: subset of {'energy', 'energy_balance', 'momentum', 'volume'}
     diagnostics: ClassVar[frozenset[str]] = frozenset({"energy"})
 
@@ -411,7 +423,8 @@ class AbstractCase(abc.ABC):
         unknown = sorted(set(params) - set(self.parameters))
         if unknown:
             allowed = ", ".join(sorted(self.parameters)) or "none"
-            raise BadInput(f"case {self.name} has no parameter {unknown[0]!r}; allowed: {allowed}")
+            raise BadInput(f"case {self.name} has no parameter {unknown[0]!r}; allowed: {allowed}"
+                           + did_you_mean(unknown[0], self.parameters))
         self.nodes = int(nodes)
         self.params = {k: p.check(k, params.get(k, p.default))
                        for k, p in self.parameters.items()}
@@ -509,6 +522,11 @@ class AbstractScheme(abc.ABC):
 
     def supports(self, case: AbstractCase) -> bool:
         return case.model.kind in self.model_kinds
+
+    def unavailable(self) -> str | None:
+        """Why the scheme runs nothing on this machine (a missing optional package, and
+        how to install it), or None."""
+        return None
 
     def conserved(self, model: AbstractModel) -> frozenset[str]:
         """What the scheme conserves on this model (default: ``conserves``)."""

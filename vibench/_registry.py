@@ -11,7 +11,7 @@ import functools
 import warnings
 from importlib.metadata import entry_points
 
-from vibench._interfaces import AbstractCase, AbstractScheme, BadInput
+from vibench._interfaces import AbstractCase, AbstractScheme, BadInput, did_you_mean
 from vibench._study import AbstractStudy
 
 GROUPS = {"scheme": "vibench.schemes", "case": "vibench.cases", "study": "vibench.studies"}
@@ -41,7 +41,8 @@ def get(kind: str, name: str) -> type:
     """The plug-in class for ``name``; unknown names list the known ones."""
     if name not in _entry_points(kind):
         known = ", ".join(names(kind)) or "none"
-        raise BadInput(f"unknown {kind} {name!r}; known {kind}s: {known}")
+        raise BadInput(f"unknown {kind} {name!r}; known {kind}s: {known}"
+                       + did_you_mean(name, names(kind)))
     return _load(kind, name)
 
 

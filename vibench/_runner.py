@@ -369,8 +369,9 @@ def run_cell(cell: Cell) -> tuple[dict[str, Any], pd.DataFrame]:
     check_step(dt, steps)
     if not scheme.supports(case):
         kind = case.model.kind
-        why = (f"it runs model kinds {sorted(scheme.model_kinds)}, the case is {kind!r}"
-               if kind not in scheme.model_kinds else f"it runs: {scheme.description}")
+        why = scheme.unavailable() or (
+            f"it runs model kinds {sorted(scheme.model_kinds)}, the case is {kind!r}"
+            if kind not in scheme.model_kinds else f"it runs: {scheme.description}")
         raise BadInput(f"scheme {scheme.name} does not run case {case.name}; {why}")
     frames = choose_frames(steps, case.model.n_dof) if cell.frames is None else cell.frames
     row = _base_row(cell, case, dt, steps)

@@ -1,4 +1,4 @@
-"""Command line: ``vibench list | run | stability | bench | compare | report``.
+"""Command line: ``vibench list | describe | run | stability | bench | compare | report``.
 
 Exit codes: 0 success, 1 a run failed (or diverged), 2 bad input (the message
 says what was wrong and what is allowed).
@@ -38,27 +38,42 @@ def _parse_sets(pairs: list[str]) -> dict[str, float]:
 
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="vibench", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action="version", version=f"vibench {_version()}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     lst = sub.add_parser("list", help="registered schemes, cases and studies")
-    lst.add_argument("--json", action="store_true")
+    lst.add_argument("--json", action="store_true", help="as JSON")
+    desc = sub.add_parser("describe", help="one case (its parameters, nodes, dt, steps and "
+                                           "schemes) or one scheme (family, order, "
+                                           "conservation, cases)")
+    desc.add_argument("name", help="a case or scheme name (`vibench list` names them)")
+    desc.add_argument("--json", action="store_true", help="as JSON")
     run = sub.add_parser("run", help="run one cell")
-    run.add_argument("--case", required=True)
-    run.add_argument("--scheme", required=True)
-    run.add_argument("--nodes", type=int)
-    run.add_argument("--dt", type=float)
+    run.add_argument("--case", required=True, metavar="NAME",
+                     help="the case (`vibench describe CASE`: parameters and defaults)")
+    run.add_argument("--scheme", required=True, metavar="NAME",
+                     help="the scheme (`vibench list`; `vibench describe SCHEME`)")
+    run.add_argument("--nodes", type=int, metavar="N",
+                     help="node count (default: the case's; its allowed range in describe)")
+    run.add_argument("--dt", type=float,
+                     help="time step (default: the case's); the first step of an adaptive run")
     horizon = run.add_mutually_exclusive_group()
-    horizon.add_argument("--steps", type=int)
-    horizon.add_argument("--t-final", type=float)
-    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    horizon.add_argument("--steps", type=int, metavar="K",
+                         help="number of steps (default: the case's)")
+    horizon.add_argument("--t-final", type=float, metavar="T",
+                         help="horizon instead of --steps: round(T / dt) steps")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="a case parameter (repeatable; `vibench describe CASE` lists them)")
     run.add_argument("--rtol", type=float, help="adaptive run (diffrax baselines)")
     run.add_argument("--atol", type=float, help="adaptive run (diffrax baselines)")
     run.add_argument("--reference", action="store_true",
                      help="also compute error_vs_reference (Dopri8, rtol=atol=1e-12)")
     run.add_argument("--repeats", type=int, default=1, help="timed runs (minimum reported)")
-    run.add_argument("--json", action="store_true")
+    run.add_argument("--json", action="store_true", help="the row as JSON (every digit)")
     run.add_argument("--out", type=Path, help="also store the cell in this results directory")
     stab = sub.add_parser("stability", help="linear stability of a tube case (critical flow speed)")
-    stab.add_argument("--case", required=True)
+    stab.add_argument("--case", required=True, metavar="NAME",
+                      help="a tube case (cantilever-flutter, supported-pipe, collapsible-tube, "
+                           "garden-hose-3d)")
     stab.add_argument("--nodes", metavar="N[,N2,...]",
                       help="nodes (default: the case's); with --extrapolate a ladder of three "
                            "or more, comma-separated (default 17,33,65,129)")
@@ -71,7 +86,7 @@ def _parser() -> argparse.ArgumentParser:
     stab.add_argument("--stiffness", metavar="F1,F2,F3",
                       help="with --extrapolate: factors multiplying EA and GA and dividing "
                            "rhoI (default 1,4,16,64); one factor: the node ladder only")
-    stab.add_argument("--json", action="store_true")
+    stab.add_argument("--json", action="store_true", help="as JSON (with every rung)")
     bench = sub.add_parser("bench", help="the default grid (or a subset): table and report")
     bench.add_argument("--quick", action="store_true", help="a small grid (smoke test)")
     bench.add_argument("--full", action="store_true",
@@ -98,8 +113,98 @@ def _parser() -> argparse.ArgumentParser:
     cmp_.add_argument("new", type=Path, help="the store to check")
     cmp_.add_argument("--json", action="store_true", help="every judged value as JSON")
     rep = sub.add_parser("report", help="rebuild the report from stored results")
-    rep.add_argument("dir", type=Path)
+    rep.add_argument("dir", type=Path, help="a result store (for example reports/bench)")
     return p
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("vibench")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _human(value) -> str:
+    """A value for a reader: floats to 6 significant digits (``--json`` keeps every one)."""
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def _measured_claims(scheme, case) -> list[str]:
+    """The scheme's conservation claims on the case that the case measures (a momentum map
+    where it reports momentum, a bounded energy where it reports the energy)."""
+    claims = scheme.conserved(case.model)
+    momentum = {"linear_momentum", "angular_momentum", "fluid_momentum"}
+    if not getattr(case.model, "fluid", False):
+        momentum.discard("fluid_momentum")
+    return sorted(c for c in claims if ("momentum" in case.diagnostics and c in momentum)
+                  or (c == "energy_bounded" and "energy" in case.diagnostics))
+
+
+def describe(name: str) -> dict:
+    """What ``vibench describe`` prints: a case's parameters, sizes and schemes, or a
+    scheme's family, order, conservation and cases."""
+    from vibench import _registry
+    from vibench._interfaces import did_you_mean
+    from vibench._runner import make_case
+
+    cases, schemes = _registry.names("case"), _registry.names("scheme")
+    if name in cases:
+        cls = _registry.case_class(name)
+        case = make_case(name, None, {})
+        params = {}
+        for key, prm in cls.parameters.items():
+            allowed = (", ".join(prm.choices) if prm.choices is not None else
+                       f"{'[' if prm.low_inclusive else '('}{prm.low:g}, {prm.high:g}]"
+                       + (" integer" if prm.integer else ""))
+            params[key] = {"default": prm.default, "meaning": prm.doc, "allowed": allowed}
+        return {"case": name, "description": cls.description, "parameters": params,
+                "nodes": {"default": case.nodes, "min": cls.min_nodes, "max": cls.max_nodes,
+                          **({"fixed": cls.fixed_nodes} if cls.fixed_nodes else {})},
+                "default_dt": cls.default_dt, "default_steps": cls.default_steps,
+                "diagnostics": sorted(cls.diagnostics),
+                "convergence_setup": cls.convergence or None,
+                "schemes": [s for s in schemes if _registry.scheme(s).supports(case)]}
+    if name in schemes:
+        sch = _registry.scheme(name)
+        runs = [c for c in cases if sch.supports(make_case(c, None, {}))]
+        out = {"scheme": name, "description": sch.description, "family": sch.family,
+               "temporal_order": sch.temporal_order, "symplectic": sch.symplectic,
+               "adaptive": sch.adaptive, "peer": sch.peer,
+               "model_kinds": sorted(sch.model_kinds),
+               "conserves": {c: _measured_claims(sch, make_case(c, None, {})) for c in runs},
+               "known_deviations": dict(sch.known_deviations), "cases": runs}
+        if sch.unavailable():
+            out["unavailable"] = sch.unavailable()
+        return out
+    raise BadInput(f"no case or scheme {name!r}; cases: {', '.join(cases)}; schemes: "
+                   f"{', '.join(schemes)}" + did_you_mean(name, cases + schemes))
+
+
+def cmd_describe(args) -> int:
+    out = describe(args.name)
+    if args.json:
+        print(json.dumps(out, indent=2, default=str))
+        return 0
+    for key, value in out.items():
+        if key == "parameters":
+            print("parameters:")
+            for k, p in value.items():
+                print(f"  {k:12s} default {_human(p['default']):>12s}  allowed {p['allowed']}"
+                      f"\n  {'':12s} {p['meaning']}")
+        elif isinstance(value, dict) and value:
+            print(f"{key}:")
+            for k, v in value.items():
+                shown = (", ".join(map(str, v)) or "(none measured)") if isinstance(v, list) else v
+                print(f"  {k:18s} {shown}")
+        elif isinstance(value, list):
+            print(f"{key:16s} {', '.join(map(str, value)) or '(none)'}")
+        else:
+            print(f"{key:16s} {_human(value) if value is not None else '(none)'}")
+    return 0
 
 
 def cmd_list(args) -> int:
@@ -167,7 +272,7 @@ def cmd_run(args) -> int:
     else:
         for key, value in row.items():
             if value is not None and key != "provenance":
-                print(f"{key:28s} {value}")
+                print(f"{key:28s} {_human(value)}")
     return 0 if row["status"] == "ok" else 1
 
 
@@ -216,7 +321,9 @@ def cmd_stability(args) -> int:
         print(json.dumps(out))
     else:
         for key, value in out.items():
-            print(f"{key:16s} {value}")
+            shown = (", ".join(_human(v) for v in value) if isinstance(value, list)
+                     else _human(value))
+            print(f"{key:16s} {shown}")
     return 0
 
 
@@ -309,8 +416,9 @@ def cmd_compare(args) -> int:
     return 0 if result.ok else 1
 
 
-COMMANDS = {"list": cmd_list, "run": cmd_run, "stability": cmd_stability, "bench": cmd_bench,
-            "compare": cmd_compare, "report": cmd_report}
+COMMANDS = {"list": cmd_list, "describe": cmd_describe, "run": cmd_run,
+            "stability": cmd_stability, "bench": cmd_bench, "compare": cmd_compare,
+            "report": cmd_report}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -197,13 +197,20 @@ def parametrize_with_checks(schemes: Iterable[str] | None = None,
                             names: Iterable[str] | None = None):
     """A pytest ``parametrize`` mark over ``checks(...)``: the test receives one ``check``.
 
-    A check that ends in ``KnownDeviation`` becomes an expected failure; each
+    A check that ends in ``KnownDeviation`` becomes an expected failure, one a case
+    declares slow (``AbstractCase.slow_checks``) is marked ``slow``; each
     case's checks share an xdist group (``--dist loadgroup``), so a case's
     reference, invariants and linear theory compile once per worker.
     """
     import pytest
 
-    params = [pytest.param(_xfailing(c), id=c.id, marks=pytest.mark.xdist_group(c.case))
+    from vibench import _registry
+
+    def marks(c: Check) -> list:
+        slow = c.name in _registry.case_class(c.case).slow_checks
+        return [pytest.mark.xdist_group(c.case), *([pytest.mark.slow] if slow else [])]
+
+    params = [pytest.param(_xfailing(c), id=c.id, marks=marks(c))
               for c in checks(schemes, cases, names)]
     return pytest.mark.parametrize("check", params)
 
