@@ -201,6 +201,14 @@ def leading_index(ev: np.ndarray) -> int:
 #: how many slow modes a refined crossing is looked for among: the bending modes of both
 #: planes of a 3-D tube up to the fifth or sixth, far below the shear-rotation modes
 SLOW_MODES = 12
+#: Arnoldi basis size of ``FlowSpectrum.slow`` for ``k`` eigenvalues: ten more than
+#: ARPACK's default ``2 k + 1`` (the cantilever at 129 nodes, 28 eigenvalues: 0.74 s per
+#: solve by the default, restarting about 490 times, 0.042 s with this, the same
+#: eigenvalues)
+def ARNOLDI_NCV(k: int) -> int:  # noqa: N802
+    return 2 * k + 10
+
+
 #: the shift of ``FlowSpectrum.slow``: on the negative real axis, away from a divergence
 #: (an eigenvalue through 0) and from the slow modes' frequencies
 SLOW_SHIFT = -0.5
@@ -331,7 +339,8 @@ class FlowSpectrum:
         try:
             # a fixed start vector: the same eigenvalues to the last bit on every call
             ev = sla.eigs(self.companion(u), k=k + 2, sigma=SLOW_SHIFT, which="LM",
-                          v0=np.ones(2 * self.n), return_eigenvectors=False, tol=0.0)
+                          v0=np.ones(2 * self.n), return_eigenvectors=False, tol=0.0,
+                          ncv=min(2 * self.n - 1, ARNOLDI_NCV(k + 2)))
         except (RuntimeError, ValueError, sla.ArpackError):
             ev = self.eigenvalues(u)
         return ev[np.argsort(np.abs(ev))[:k]]
