@@ -271,7 +271,7 @@ def test_report_tube_studies_write_figures(tmp_path):
                  "| spacetime-vi | 0.05 | 0.025 |",
                  "| 0.1 | 16 | flutter | 4.75 | 4.75 | 2.17e-05 |"):
         assert text in md, text
-    long = md.split("(study `long`)")[1].split("\n## ")[0]
+    long = md.split("(study `long`)\n")[1].split("\n## ")[0]
     assert "volume_error" in long
     # bisection tries that were unstable are not listed as failed runs
     assert "Runs that did not succeed" not in md
@@ -422,8 +422,8 @@ def test_report_scaling_and_long_time_sections(tmp_path):
     assert {"figures/free-rod-2d-scaling.png", "figures/free-rod-2d-32-long-time.png",
             "figures/cantilever-flutter-32-long-time.png"} <= set(written)
     md = written["report.md"].read_text(encoding="utf-8")
-    scaling = md.split("(study `scaling`)")[1].split("\n## ")[0]
-    long_time = md.split("(study `long-time`)")[1].split("\n## ")[0]
+    scaling = md.split("(study `scaling`)\n")[1].split("\n## ")[0]
+    long_time = md.split("(study `long-time`)\n")[1].split("\n## ")[0]
     rod = long_time.split("### `free-rod-2d`, 32 nodes")[1]
     cant = long_time.split("### `cantilever-flutter`, 32 nodes")[1].split("### `free-rod")[0]
     summary = md.split("## Summary")[1].split("\n## ")[0]
@@ -533,7 +533,7 @@ def test_report_spatial_studies(tmp_path):
                  "u_cf(3-D) / u_cf(planar) - 1 = 0.0e+00"):
         assert text in md, text
     # the cross-check is one section, after the whirl
-    assert md.count("(study `in-plane`)") == 1
+    assert md.count("(study `in-plane`)\n") == 1
     assert md.index("(study `in-plane`)") > md.index("(study `whirl`)")
 
 

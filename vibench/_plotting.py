@@ -703,8 +703,12 @@ def critical_speed_chart(computed: pd.DataFrame, reference: pd.DataFrame | None 
     return _finish(fig, axes, title)
 
 
-def save_png(fig: Figure, path: str | os.PathLike, dpi: int = 90) -> None:
-    """Write the figure as a small PNG, atomically."""
+#: the report's figures: sharp on a high-density screen and in print
+DPI = 150
+
+
+def save_png(fig: Figure, path: str | os.PathLike, dpi: int = DPI) -> None:
+    """Write the figure as a PNG, atomically."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     atomic_write_bytes(path, buf.getvalue())

@@ -48,6 +48,13 @@ class Table:
 
 
 @dataclass(frozen=True)
+class Contents:
+    """The report's table of contents: the titles of its sections, in order."""
+
+    titles: list
+
+
+@dataclass(frozen=True)
 class Image:
     name: str  # file stem under figures/
     caption: str
@@ -279,13 +286,15 @@ def report_blocks(store: ResultStore) -> list:
         summary.insert(0, Para(f"Made by the {grid} grid (`{command}`); see the provenance."))
     if summary:
         blocks += [Heading("Summary"), *summary]
-    blocks += provenance_blocks(prov)
-    blocks += timing_blocks(table, studies)
-    for study in ordered:
+    sections = [(study, f"{study.title} (study `{study.name}`)") for study in ordered
+                if not rows_of(table, study.name).empty]
+    others = sorted(set(table["study"].astype(str)) - set(studies))
+    tail = ["Glossary", "Provenance", "Timing"]
+    blocks += [Heading("Contents"), Contents([title for _, title in sections]
+                                             + [f"Study `{n}`" for n in others] + tail)]
+    for study, title in sections:
         rows = rows_of(table, study.name)
-        if rows.empty:
-            continue
-        blocks += [Heading(f"{study.title} (study `{study.name}`)"), Para(study.question)]
+        blocks += [Heading(title), Para(study.question)]
         if study.timing and quick:
             blocks.append(Para("A timing study, run on the quick grid beside the other cells: "
                                "its times are a smoke test, not a measurement."))
@@ -293,10 +302,31 @@ def report_blocks(store: ResultStore) -> list:
             blocks.append(Para("A timing study: its cells ran one at a time, with the machine "
                                "to themselves."))
         blocks += study.blocks(rows, store)
-    others = sorted(set(table["study"].astype(str)) - set(studies))
     for name in others:
         blocks += [Heading(f"Study `{name}`"), *plain_blocks(rows_of(table, name))]
+    blocks += glossary_blocks(table)
+    blocks += provenance_blocks(prov)
+    blocks += timing_blocks(table, studies)
     return blocks
+
+
+def glossary_blocks(table: pd.DataFrame) -> list:
+    """Every column the report's rows carry, with its definition and unit
+    (``vibench._schema.COLUMNS``); a case's own ``case_`` columns by their case."""
+    from vibench._schema import COLUMNS
+
+    out = [{"column": c, "meaning": COLUMNS[c]} for c in COLUMNS if c in table.columns]
+    case_cols = sorted(c for c in table.columns if c.startswith("case_"))
+    if case_cols:
+        out.append({"column": "case_*", "meaning": "a case's own values (its linear theory, "
+                    "references, extrapolated limits: `case_<q>_error` is the error estimate "
+                    "of `case_<q>`); the study that shows one says what it is: "
+                    + ", ".join(f"`{c}`" for c in case_cols)})
+    return [Heading("Glossary"),
+            Para("Times in seconds; energies relative to the case's energy scale E_s; "
+                 "positions in units of the tube's length L (dimensionless cases); flow "
+                 "speeds in the dimensionless u = U L sqrt(M / EI)."),
+            Table(pd.DataFrame(out, columns=["column", "meaning"]))]
 
 
 # --- rendering ------------------------------------------------------------------------------
@@ -313,14 +343,29 @@ def to_markdown(blocks: list) -> str:
             parts.append(markdown_table(b.frame) if len(b.frame) else "_(no rows)_")
         elif isinstance(b, Image):
             parts.append(f"![{b.caption}](figures/{b.name}.png)")
+        elif isinstance(b, Contents):
+            parts.append("\n".join(f"- [{t}](#{anchor(t)})" for t in b.titles))
     return "\n\n".join(parts) + "\n"
+
+
+def anchor(title: str) -> str:
+    """The anchor GitHub's Markdown gives a heading (and the HTML report's ids)."""
+    text = re.sub(r"[^\w\- ]", "", title.lower())
+    return text.replace(" ", "-")
 
 
 CSS = """
 body { font-family: system-ui, sans-serif; max-width: 70em; margin: 2em auto; padding: 0 1em;
        color: #222; }
-table { border-collapse: collapse; margin: 0.5em 0 1.5em; font-size: 0.9em; }
-th, td { border: 1px solid #ccc; padding: 0.2em 0.6em; text-align: right; }
+div.table { max-width: 100%; overflow-x: auto; margin: 0.5em 0 1.5em; }
+table { border-collapse: collapse; font-size: 0.9em; }
+th, td { border: 1px solid #ccc; padding: 0.2em 0.6em; text-align: right;
+         white-space: nowrap; }
+td { max-width: 40em; white-space: normal; overflow-wrap: normal; word-break: normal;
+     hyphens: none; }
+td:not(:last-child) { white-space: nowrap; }
+ul.contents { columns: 2; }
+p, li { overflow-wrap: anywhere; }
 th { background: #f2f2f2; }
 td:first-child, th:first-child { text-align: left; }
 img { max-width: 100%; }
@@ -331,13 +376,20 @@ code { background: #f4f4f4; padding: 0 0.2em; }
 
 def _html_block(b: Any, fig_dir: Path) -> str:
     if isinstance(b, Heading):
-        return f"<h{b.level}>{_inline_code_html(b.text)}</h{b.level}>"
+        return (f'<h{b.level} id="{anchor(b.text)}">{_inline_code_html(b.text)}'
+                f"</h{b.level}>")
+    if isinstance(b, Contents):
+        items = "".join(f'<li><a href="#{anchor(t)}">{_inline_code_html(t)}'
+                        "</a></li>" for t in b.titles)
+        return f'<nav><ul class="contents">{items}</ul></nav>'
     if isinstance(b, Para):
         return f"<p>{_inline_code_html(b.text)}</p>"
     if isinstance(b, Table):
         if not len(b.frame):
             return "<p><em>(no rows)</em></p>"
-        return format_frame(b.frame).to_html(index=False, border=0, escape=True)
+        # wide tables scroll inside their box instead of widening the page
+        return ('<div class="table">'
+                + format_frame(b.frame).to_html(index=False, border=0, escape=True) + "</div>")
     if isinstance(b, Image):
         data = base64.b64encode((fig_dir / f"{b.name}.png").read_bytes()).decode("ascii")
         alt = html.escape(b.caption)

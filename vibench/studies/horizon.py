@@ -36,7 +36,7 @@ from vibench._report import Heading, Image, Para, Table
 from vibench._runner import Cell, choose_frames
 from vibench._study import AbstractStudy, Plan
 from vibench.studies._common import TUBE, TUBE_NODES, flutter_speed
-from vibench.studies.long import TUBE_STEPS
+from vibench.studies.long import TUBE_FRAMES
 from vibench.studies.long_time import energy_measure
 
 PERIODS = 100
@@ -109,8 +109,9 @@ def setups(plan: Plan) -> list[tuple[str, tuple, int]]:
     setups = []
     for case, params in out:
         inst = plan.case(case, NODES, params)
-        steps = inst.default_steps if case == RING else TUBE_STEPS
-        setups.append((case, params, choose_frames(steps, inst.model.n_dof)))
+        frames = (choose_frames(inst.default_steps, inst.model.n_dof) if case == RING
+                  else TUBE_FRAMES)
+        setups.append((case, params, frames))
     return setups
 
 

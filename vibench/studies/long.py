@@ -21,6 +21,7 @@ from vibench._report import Heading, Image, Para, Table
 from vibench._runner import Cell
 from vibench._study import AbstractStudy, Plan
 from vibench.studies._common import TUBE, TUBE_NODES, budget_steps, quick_rod
+from vibench.studies.flutter import FRAMES as FLUTTER_FRAMES
 
 LONG_COLUMNS = [
     "scheme", "nodes", "dt", "steps", "status", "wall_time_s", "compile_time_s", "energy_error",
@@ -29,8 +30,12 @@ LONG_COLUMNS = [
 ]
 ROD_CASES = ("free-rod-2d", "stretch3")
 TUBE_CASES = ("supported-pipe", "cantilever-flutter", "collapsible-tube")
-#: the tubes' long runs: this many steps of dt 1e-4 (every step saved)
+#: the tubes' long runs: this many steps of dt 1e-4
 TUBE_STEPS = 3000
+#: their saved frames: the flutter study's (``flutter.FRAMES``), so that the tubes' runs
+#: of every study at the tube setup's nodes share one executable per scheme and model
+#: (extremes over every step are taken inside the loop all the same)
+TUBE_FRAMES = FLUTTER_FRAMES
 ROTATION_NOTE = (
     "Rotation drift: `max_i | |quaternion_i| - 1 |`. The variational schemes move each "
     "node's rotation by a Cayley step (a unit quaternion times a unit quaternion), so "
@@ -130,14 +135,16 @@ class Long(AbstractStudy):
                 continue
             if case == "collapsible-tube":
                 cells += case_cells(plan, self.name, case, nodes=nodes, steps=steps,
-                                    truncate=False, costly=True)
+                                    truncate=False, costly=True,
+                                    frames=None if plan.quick else TUBE_FRAMES)
             else:
                 # the horizon study runs these tubes 300 to 600 times longer (the
                 # cantilever on the full grid); here every variational scheme and the other
                 # families' representatives, at one dt
                 cells += case_cells(plan, self.name, case, nodes=nodes, dt=1e-4, steps=steps,
                                     params=TUBE + (("amplitude", 0.05),), truncate=False,
-                                    costly=True, where=_short_run)
+                                    costly=True, where=_short_run,
+                                    frames=None if plan.quick else TUBE_FRAMES)
         return cells
 
     def blocks(self, rows, store):
