@@ -128,14 +128,21 @@ def test_empty_frames_do_not_raise():
         assert isinstance(chart(empty), Figure)
 
 
-def test_energy_history_semilogy_with_floor():
+def test_energy_history_semilogy_leaves_out_exact_zeros():
     hist = history_df()
     fig = plotting.energy_history(hist, title="energy")
     (ax,) = fig.axes
     assert len(ax.get_lines()) == len(SCHEMES)
     assert ax.get_yscale() == "log"
     y = ax.get_lines()[0].get_ydata()
-    assert np.all(y > 0) and y.min() == pytest.approx(1e-17)  # sin(0) = 0 is clipped
+    # sin(0) = 0 is left out: the log axis is not pulled down to a stand-in floor
+    assert np.all(y > 0) and y.min() > 1e-12 and len(y) == 49
+    # a scheme whose error is exactly 0 throughout is named, not drawn
+    zero = hist.assign(energy_error=np.where(hist["scheme"] == SCHEMES[0], 0.0,
+                                             hist["energy_error"]))
+    (ax,) = plotting.energy_history(zero, title="energy").axes
+    assert len(ax.get_lines()) == len(SCHEMES) - 1
+    assert any(f"exactly 0: {SCHEMES[0]}" in t.get_text() for t in ax.texts)
 
 
 def test_energy_history_on_a_log_time_axis_leaves_out_t_zero():

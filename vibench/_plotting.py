@@ -326,13 +326,22 @@ def _history_panel(ax, hist: pd.DataFrame, column: str, ylabel: str,
         ax.set_ylabel(ylabel)
         return
     t = _num(hist, "t")
+    exact = []
     for scheme in _schemes(hist):
-        mine = hist["scheme"].astype(object).eq(scheme) & np.isfinite(values)
+        # exact zeros (the initial state, an invariant kept to the last bit) have no
+        # place on a log axis: left out, and a scheme with nothing else is named apart
+        mine = hist["scheme"].astype(object).eq(scheme) & np.isfinite(values) & (values != 0)
         if log_time:  # t = 0 has no place on a log axis
             mine &= t > 0
+        if not mine.any():
+            exact.append(scheme)
+            continue
         order = np.argsort(t[mine].to_numpy(), kind="stable")
-        y = np.maximum(np.abs(values[mine].to_numpy()[order]), _FLOOR)
+        y = np.abs(values[mine].to_numpy()[order])
         ax.plot(t[mine].to_numpy()[order], y, color=scheme_color(scheme), lw=1.2, label=scheme)
+    if exact:
+        ax.text(0.02, 0.02, "exactly 0: " + ", ".join(exact), transform=ax.transAxes,
+                fontsize="small", color="0.3", va="bottom")
     ax.set_yscale("log")
     if log_time:
         ax.set_xscale("log")

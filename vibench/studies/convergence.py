@@ -98,13 +98,15 @@ class Convergence(AbstractStudy):
     def blocks(self, rows, store):
         from vibench import _plotting as plots
 
+        nodes, horizon = rp.unique_text(rows, "nodes"), rp.unique_text(rows, "t_final")
+        setup = f"{nodes} nodes, t = {horizon}, against Dopri8 (rtol = atol = 1e-12)"
         return [
             Heading(f"`{CASE}`", 3),
             Table(rp.present(rows, CONVERGENCE_COLUMNS)),
-            Image(f"{CASE}-work-precision", f"{CASE}: work-precision",
-                  plots.work_precision(rows, f"{CASE}: work-precision")),
-            Image(f"{CASE}-order", f"{CASE}: error against time step",
-                  plots.order_chart(rows, f"{CASE}: observed order")),
+            Image(f"{CASE}-work-precision", f"{CASE}, {setup}: work-precision",
+                  plots.work_precision(rows, f"{CASE}: work-precision\n{setup}")),
+            Image(f"{CASE}-order", f"{CASE}, {setup}: error against time step",
+                  plots.order_chart(rows, f"{CASE}: observed order\n{setup}")),
             Para("Observed order: least-squares slope of log error against log dt over "
                  "the asymptotic window, the four finest successful fixed-step rungs whose "
                  "error lies in [1e-10, 1e-2] (clear of the reference's accuracy and of "

@@ -95,7 +95,7 @@ def stiffness_table(rows: pd.DataFrame) -> pd.DataFrame:
     if pts.empty:
         return pd.DataFrame(columns=["scheme"])
     best = pts.assign(dt=pts["dt"].where(pts["ok"])).groupby(["scheme", "EA"])["dt"].max()
-    wide = best.unstack("EA")
+    wide = best.unstack("EA").map(found_digits)
     out = wide.reset_index()
     for name in ("h / c_axial", "2 / omega_max"):
         out.loc[len(out)] = [f"({name})"] + [rod_limits(float(ea))[name] for ea in wide.columns]
@@ -109,9 +109,15 @@ def largest_stable_table(rows: pd.DataFrame) -> pd.DataFrame:
     best = largest_stable_dt(rows)
     if best.empty:
         return pd.DataFrame(columns=["scheme"])
-    wide = best.pivot(index="scheme", columns="nodes", values="dt")
+    wide = best.pivot(index="scheme", columns="nodes", values="dt").map(found_digits)
     wide.columns = [f"N={rp.fmt_value(n)}" for n in wide.columns]
     return wide.reset_index()
+
+
+def found_digits(dt: float) -> float:
+    """A bisected dt to the two digits the bracket holds (its factor ``RESOLUTION``,
+    19%, leaves the third meaningless)."""
+    return float(f"{dt:.2g}") if np.isfinite(dt) else dt
 
 
 def bisect(cell_at, tries: int = TRIES, start: float = START):
@@ -188,8 +194,9 @@ class DtLimit(AbstractStudy):
                 Image(f"{CASE}-dt-limit", f"{CASE}: dt-stability map",
                       plots.dt_limit_chart(cant, f"{CASE}: dt-stability map")),
                 Para(f"Largest stable dt found by bisection ({STEPS} steps per try, to a "
-                     f"factor {RESOLUTION:.3f}), per scheme and number of nodes (unstable and "
-                     "failed tries are part of the bisection, shown hollow above)."),
+                     f"factor {RESOLUTION:.3f}: two digits), per scheme and number of nodes "
+                     "(unstable and failed tries are part of the bisection, shown hollow "
+                     "above)."),
                 Table(largest_stable_table(cant)),
             ]
         if len(rod):
