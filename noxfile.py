@@ -51,9 +51,11 @@ def tests(session):
 
 @nox.session
 def verify(session):
-    """The slow verification runs (``-m slow``): the 3-D hose against the hanging-pipe
-    equation, the SE(3) tube's temporal order for every scheme.  CI runs it after
-    ``tests``."""
+    """The slow verification runs (``-m slow``, each 20 to 50 s of SE(3) or dense
+    compilation): the 3-D hose against the hanging-pipe equation and its in-plane
+    boundary against the planar one, the SE(3) tube's temporal order for every scheme,
+    the SE(3) tubes' colored Jacobians, the structured Kvaerno5 against diffrax's dense
+    one.  CI runs it after ``tests``."""
     install(session, "-e", ".[test]")
     session.run("pytest", *WORKERS, "-m", "slow", *session.posargs, env=ENV | ONE_THREAD)
 

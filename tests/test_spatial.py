@@ -87,6 +87,7 @@ def test_the_spatial_rod_restricted_to_a_plane_is_the_planar_rod():
     assert np.abs(a3[:, [0, 1, 5]]).max() == 0.0  # nothing leaves the plane
 
 
+@pytest.mark.slow  # an SE(3) linearization at 16 nodes, about 25 s: nox -s verify
 @HOSE
 def test_in_plane_cantilever_on_the_3d_model_matches_the_planar_critical_speed():
     planar = make_case("cantilever-flutter", 16, IN_PLANE).stability()

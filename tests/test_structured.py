@@ -37,8 +37,10 @@ MODELS = [
     ("supported-pipe", 6, {"ends": "clamped-clamped"}),
     ("supported-pipe", 6, {"ends": "clamped-pinned"}),
     ("free-rod-3d", 5, {}),
-    ("garden-hose-3d", 5, {"nu": 0.3, "chi": 0.5}),
-    ("fluid-ring", 7, {"chi": 0.5}),  # odd: the folded ring's middle block
+    # the SE(3) tubes' colored Jacobians compile for about 20 s each: nox -s verify
+    pytest.param("garden-hose-3d", 5, {"nu": 0.3, "chi": 0.5}, marks=pytest.mark.slow),
+    pytest.param("fluid-ring", 7, {"chi": 0.5},  # odd: the folded ring's middle block
+                 marks=pytest.mark.slow),
 ]
 
 
@@ -225,6 +227,7 @@ def test_structured_kvaerno5_stage_solve_is_the_dense_newton_solve():
     assert np.max(np.abs(got - want)) <= 10 * EPS * cond * np.max(np.abs(want))
 
 
+@pytest.mark.slow  # diffrax's dense Kvaerno5 compiles for about 25 s: nox -s verify
 @pytest.mark.xdist_group("cantilever-flutter")
 def test_structured_kvaerno5_takes_diffrax_kvaerno5_steps():
     # diffrax-kvaerno5 at fixed steps (the structured stages) against diffrax's own
