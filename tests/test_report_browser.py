@@ -1,6 +1,8 @@
 """The HTML report in a real headless browser (Chromium): nothing wider than the page,
-every image loaded.  Skipped where no Chromium is installed (Debian: ``apt-get install
-chromium``)."""
+every image loaded.  The report is rebuilt from the committed store (the HTML page is not
+committed: it embeds every figure).  Skipped where no Chromium is installed (Debian:
+``apt-get install chromium``); slow (about 30 s: the report's figures), so ``nox -s
+verify`` runs it."""
 
 import json
 import re
@@ -12,7 +14,7 @@ import pytest
 
 BROWSER = next((b for b in ("chromium", "chromium-browser", "google-chrome")
                 if shutil.which(b)), None)
-REPORT = Path(__file__).resolve().parents[1] / "reports" / "bench" / "report.html"
+STORE = Path(__file__).resolve().parents[1] / "reports" / "bench"
 
 #: appended to a copy of the report: what the page looks like once laid out
 CHECK = """<script>
@@ -45,11 +47,21 @@ def render(html_path: Path, tmp_path: Path, width: int) -> dict:
     return json.loads(found.group(1).replace("&quot;", '"'))
 
 
+@pytest.fixture(scope="module")
+def report(tmp_path_factory) -> Path:
+    from vibench._report import write_report
+
+    out = tmp_path_factory.mktemp("report") / "bench"
+    shutil.copytree(STORE, out, ignore=shutil.ignore_patterns("figures", "report.*"))
+    return write_report(out)["report.html"]
+
+
+@pytest.mark.slow
 @pytest.mark.skipif(BROWSER is None, reason="no Chromium to render the report")
-@pytest.mark.skipif(not REPORT.is_file(), reason="no committed report")
+@pytest.mark.skipif(not (STORE / "results.jsonl").is_file(), reason="no committed store")
 @pytest.mark.parametrize("width", [1280, 800])
-def test_the_report_fits_the_page_and_every_image_loads(tmp_path, width):
-    seen = render(REPORT, tmp_path, width)
+def test_the_report_fits_the_page_and_every_image_loads(report, tmp_path, width):
+    seen = render(report, tmp_path, width)
     assert seen["page"] <= seen["width"], seen
     assert seen["wide"] == [], seen
     assert seen["images"] > 0 and seen["broken"] == [], seen
