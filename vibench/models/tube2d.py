@@ -297,8 +297,8 @@ class PlanarTube(AbstractModel):
         extra = self.outflow(q, v, prm)[2] - 0.5 * rho_u2
         if self.labels:
             return out.at[-1].add(extra)
-        grad = jax.grad(lambda qq: self.h * jnp.sum(self.volumes(self.rod(qq), prm)))(q)
-        return out + extra * grad
+        return out + extra * self.q_gradient(
+            lambda qq: self.h * jnp.sum(self.volumes(self.rod(qq), prm)), q)
 
     # --- states ---------------------------------------------------------------
     def state(self, g, gdot, prm):

@@ -389,11 +389,8 @@ class SpatialTube(AbstractModel):
         extra = self.outflow(q, v, prm)[2] - 0.5 * rho_u2
         if self.labels:
             return out.at[-1].add(extra)
-        import jax
-
-        vol = lambda e: self.h(prm) * jnp.sum(  # noqa: E731
-            self.volumes(*self.nodes_of(self.retract(q, e)), prm))
-        return out + extra * jax.grad(vol)(self.tangent_zeros())
+        return out + extra * self.q_gradient(
+            lambda qq: self.h(prm) * jnp.sum(self.volumes(*self.nodes_of(qq), prm)), q)
 
     # --- momentum maps ----------------------------------------------------------
     def momentum_maps(self, q, p, prm):
