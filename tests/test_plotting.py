@@ -480,3 +480,17 @@ def test_whirl_chart_one_row_per_scheme_with_a_3d_panel():
 def test_whirl_chart_without_centreline_notes():
     fig = plotting.whirl_chart(history_df())
     assert len(fig.axes) == 1 and fig.axes[0].texts
+
+
+def test_the_critical_speed_chart_draws_no_line_across_a_mode_jump():
+    omega = np.array([13.7, 14.0, 14.3, 26.5, 27.0, 27.5])
+    assert plotting.mode_jumps(omega).tolist() == [2]
+    assert plotting.mode_jumps(np.linspace(10.0, 14.0, 6)).tolist() == []
+    beta = np.linspace(0.1, 0.6, 6)
+    computed = pd.DataFrame({"beta": beta, "u_critical": 5.0 + beta, "omega_critical": omega,
+                             "nodes": 16})
+    fig = plotting.critical_speed_chart(computed)
+    for ax in fig.axes[:2]:
+        (line,) = ax.get_lines()
+        y = line.get_ydata()
+        assert np.isnan(y).sum() == 1 and np.isnan(y[3])  # broken between samples 2 and 3

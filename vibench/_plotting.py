@@ -678,17 +678,34 @@ def dt_stiffness_chart(df: pd.DataFrame, table: pd.DataFrame,
     return _finish(fig, [ax], title)
 
 
+def mode_jumps(omega: np.ndarray) -> np.ndarray:
+    """Indices ``i`` where the flutter frequency jumps between samples ``i`` and ``i + 1``
+    (another mode takes over): a step above three times the median step and above 10%
+    of the frequency.  Where the onset frequency is unknown, none."""
+    omega = np.asarray(omega, dtype=float)
+    if omega.size < 3 or not np.isfinite(omega).all():
+        return np.array([], dtype=int)
+    step = np.abs(np.diff(omega))
+    big = (step > 3.0 * np.median(step)) & (step > 0.1 * np.abs(omega[:-1]))
+    return np.nonzero(big)[0]
+
+
 def _critical_panel(ax, computed: pd.DataFrame, reference: pd.DataFrame, col: str,
                     ref_col: str, ylabel: str) -> None:
     beta, value = _num(computed, "beta"), _num(computed, col)
     good = np.isfinite(beta) & np.isfinite(value)
     nodes = _num(computed, "nodes")
+    omega = _num(computed, "omega_critical")
     for k, n in enumerate(pd.unique(nodes[good])):
         mine = good & ((nodes == n) | (np.isnan(n) & nodes.isna()))
         order = np.argsort(beta[mine].to_numpy(), kind="stable")
+        x, y = beta[mine].to_numpy()[order], value[mine].to_numpy()[order]
+        # no line across a jump of the flutter mode (the frequency's)
+        cut = mode_jumps(omega[mine].to_numpy()[order])
+        x, y = np.insert(x, cut + 1, np.nan), np.insert(y, cut + 1, np.nan)
         color, ls = _BRANCH_STYLES[k % len(_BRANCH_STYLES)]
-        ax.plot(beta[mine].to_numpy()[order], value[mine].to_numpy()[order], color=color,
-                ls=ls, marker="o", ms=3, label="computed" + ("" if np.isnan(n) else f", N={n:g}"))
+        ax.plot(x, y, color=color, ls=ls, marker="o", ms=3,
+                label="computed" + ("" if np.isnan(n) else f", N={n:g}"))
     rb, rv = _num(reference, "beta"), _num(reference, ref_col)
     shown = np.isfinite(rb) & np.isfinite(rv)
     if shown.any():
