@@ -1,4 +1,4 @@
-"""Every command a developer or CI runs: ``nox -s tests`` (default), bench, report, lint."""
+"""Every command a developer or CI runs: ``nox -s tests`` (default), bench, report, lint, docs."""
 
 import glob
 import os
@@ -118,3 +118,12 @@ def report(session):
 def lint(session):
     install(session, "ruff")
     session.run("ruff", "check", "vibench", "schemes", "cases", "tests", "noxfile.py")
+
+
+@nox.session
+def docs(session):
+    """The documentation site (``mkdocs.yml``, ``docs/``) with warnings as errors, into
+    ``site/`` (or the directory given after ``--``)."""
+    install(session, "-e", ".[docs]")
+    out = session.posargs[0] if session.posargs else os.path.join(HERE, "site")
+    session.run("mkdocs", "build", "--strict", "--site-dir", out)

@@ -1,7 +1,8 @@
 """free-rod-2d: a free-free planar Cosserat rod in large-amplitude motion.
 
 No gravity, no supports: a closed system whose energy, linear momentum and
-angular momentum are invariants of the semi-discrete model (physics.md sec. 5).
+angular momentum are invariants of the semi-discrete model (docs/physics.md,
+sec. 5).
 Initial data: a circular arc of total turning ``curvature * length`` stretched
 by ``stretch``, flying with velocity ``(vx, vy)``, spinning rigidly at ``spin``
 about its centre of mass and unbending at rate ``bend_rate``; linear and

@@ -4,8 +4,8 @@ All run ``vibench.models.tube3d`` (unit quaternions for the rotations).  The
 rod and the ring are closed and free, so energy, the linear and angular
 momentum vectors (and the ring's fluid momentum) are invariants of the
 semi-discrete model; the hose is open at its outlet and its energy balance
-is the check.  Parameters are dimensionless as in physics.md sec. 8 (``L =
-1``, ``EI = 1``; for tubes ``m + M = 1``, ``beta = M``).
+is the check.  Parameters are dimensionless as in docs/physics.md, sec. 8
+(``L = 1``, ``EI = 1``; for tubes ``m + M = 1``, ``beta = M``).
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ The model and the closure of the slide's parameters are documented in
 :mod:`vibench.models.stretch3`; the seed's ``T = 1`` is the default horizon
 (``dt * steps = 1e-4 * 1e4``) and ``mu0`` drops out once labels are eliminated.
 
-References (self-consistency, physics.md sec. 7):
+References (self-consistency, docs/physics.md, sec. 7):
 
 - started at an equilibrium (``perturb = 0``), every scheme must stay on it:
   column ``case_equilibrium_deviation = max_t |x(t) - x*|``;

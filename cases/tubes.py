@@ -1,13 +1,13 @@
 """Planar tubes conveying fluid: the cantilever, supported pipes, a collapsible tube.
 
 All three run the planar garden-hose model (``vibench.models.tube2d``) in the
-dimensionless scaling of physics.md sec. 8 (``L = 1``, ``EI = 1``, ``m + M =
+dimensionless scaling of docs/physics.md, sec. 8 (``L = 1``, ``EI = 1``, ``m + M =
 1``, ``beta = M``, ``u = U sqrt(M)``), with the Cosserat regularization stated
 here: ``EA = GA = 1e5`` and rotary inertia ``rhoI = 1e-5``.  Softer values
 move the spectrum away from Euler-Bernoulli's (at 64 nodes ``EA = GA = 1e4``,
 ``rhoI = 1e-4`` puts ``u_cf`` 0.25% low at ``beta = 0.2``, and the
 shear-rotation modes near ``sqrt(GA / rhoI)`` flutter first at ``beta >=
-0.5``); these values put every reference of sec. 8 within 0.2%.  They also set
+0.5``); these values put every reference of that section within 0.2%.  They also set
 the stiff time scale: the shear-rotation frequency ``sqrt(GA / rhoI) = 1e5``
 bounds the step of every scheme that is explicit in the strains.
 

@@ -1,4 +1,4 @@
-"""Case references: stretch3 equilibria and growth rates (physics.md sec. 7),
+"""Case references: stretch3 equilibria and growth rates (docs/physics.md, sec. 7),
 free-rod-2d long-time conservation (the figures the issue asks for)."""
 
 import pytest

@@ -1,4 +1,4 @@
-"""The command line: contracts of architecture.md, bad input, resume."""
+"""The command line: the contracts of docs/cli.md, bad input, resume."""
 
 import json
 import os

@@ -1,4 +1,4 @@
-"""Where two variational schemes are one (physics.md, "the families and where they coincide").
+"""Where two variational schemes are one (docs/schemes.md, "How the families relate").
 
 For a separable Lagrangian ``L(q, v) = T(v) - V(q)`` the trapezoidal
 (spacetime-vi) and symplectic-Euler discrete Lagrangians differ by

@@ -1,4 +1,4 @@
-"""Closed-form checks of the diagnostics (physics.md sec. 5)."""
+"""Closed-form checks of the diagnostics (docs/metrics.md; docs/physics.md, sec. 5)."""
 
 import numpy as np
 import pytest

@@ -1,5 +1,5 @@
 """Models: hand-structured pieces against automatic differentiation, closed forms,
-discrete invariants of the schemes on a harmonic oscillator (physics.md sec. 8)."""
+discrete invariants of the schemes on a harmonic oscillator (docs/physics.md, sec. 8)."""
 
 from typing import ClassVar
 
@@ -104,7 +104,7 @@ class Oscillator(AbstractModel):
 
 @pytest.mark.parametrize("name", ["symplectic-euler", "spacetime-vi", "spacetime-vi-midpoint"])
 def test_variational_steps_keep_the_harmonic_oscillator_modified_energy(name):
-    # symplectic Euler keeps p^2 + w^2 q^2 - h w^2 q p exactly (physics.md sec. 8);
+    # symplectic Euler keeps p^2 + w^2 q^2 - h w^2 q p exactly (docs/physics.md, sec. 8);
     # Stoermer-Verlet keeps p^2 + w^2 (1 - h^2 w^2 / 4) q^2; the midpoint rule keeps
     # the quadratic invariant p^2 + w^2 q^2 itself
     from vibench import _registry

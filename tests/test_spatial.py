@@ -1,6 +1,6 @@
 """The SE(3) model and its scenes: exact momentum maps, the in-plane restriction, the ring.
 
-The numbers asserted here are the claims of physics.md secs. 3-5 on the
+The numbers asserted here are the claims of docs/physics.md, secs. 3-5, on the
 spatial model: the variational schemes' momentum maps are exact to round-off
 per step, the model restricted to a plane is the planar model, a closed loop
 of fluid keeps its fluid momentum, and the volume constraint holds under a

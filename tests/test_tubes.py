@@ -1,4 +1,4 @@
-"""The planar garden hose against pipe-flow theory (physics.md sec. 8) and its invariants."""
+"""The planar garden hose against pipe-flow theory (docs/physics.md, sec. 8), its invariants."""
 
 from __future__ import annotations
 

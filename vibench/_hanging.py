@@ -2,7 +2,7 @@
 
 The check of ``garden-hose-3d`` against theory.  A cantilevered pipe hanging under
 gravity and discharging fluid downward obeys (Paidoussis 1998, sec. 3.5,
-dimensionless as physics.md sec. 8, with ``xi`` from the clamped top)::
+dimensionless as docs/physics.md, sec. 8, with ``xi`` from the clamped top)::
 
     eta'''' + [u^2 - gamma (1 - xi)] eta'' + 2 sqrt(beta) u eta_t' + gamma eta' + eta_tt = 0,
 

@@ -132,7 +132,7 @@ class AbstractModel(abc.ABC):
     model on a Lie group overrides ``retract`` (``q exp(x)`` to second
     order: Cayley), ``local`` (its inverse), ``q_rate`` (``dq/dt`` from
     ``v``) and ``coadjoint`` (``ad*_v p``); derivatives "in q" are then taken
-    along ``retract(q, eps)`` at ``eps = 0`` (physics.md sec. 3).  The
+    along ``retract(q, eps)`` at ``eps = 0`` (docs/physics.md, sec. 3).  The
     defaults are those of a vector space, where all of this is ``q + x``.
     """
 
@@ -339,7 +339,7 @@ class AbstractModel(abc.ABC):
     def acceleration(self, q, v, prm):
         """Solve the Euler-Lagrange equations M(q) a = dL/dq - (d2L/dv dq) v + ad*_v p + f.
 
-        (The Euler-Poincare form on a Lie group, physics.md sec. 3: ``dL/dq``
+        (The Euler-Poincare form on a Lie group, docs/physics.md, sec. 3: ``dL/dq``
         and ``d/dq`` left-trivialized, ``ad*`` zero on a vector space.)
 
         With constraints: the index-1 form, ``G a = -(d/dq (G v)) v`` with the
@@ -390,7 +390,8 @@ class AbstractCase(abc.ABC):
     """A test problem: a model, its parameters, initial data and references.
 
     Subclasses are final; parameters (with units and meaning) are declared in
-    ``parameters``; ``requires`` lists the scheme capabilities it needs.
+    ``parameters``; ``diagnostics`` lists the metrics that apply to it, and a
+    scheme says which cases it runs (``AbstractScheme.supports``).
     """
 
     name: ClassVar[str]

@@ -1,4 +1,4 @@
-"""Diagnostics of physics.md sec. 5 as small pure functions on NumPy arrays.
+"""Diagnostics of docs/physics.md, sec. 5 as small pure functions on NumPy arrays.
 
 Each has a closed-form test in ``tests/test_metrics.py``.
 """

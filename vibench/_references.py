@@ -33,7 +33,7 @@ CANTILEVER_FLUTTER = (
 COLUMNS = ["beta", "u_cf", "omega_cf", "source"]
 
 #: the cantilever's lowest frequencies at u = 0 (lambda L = 1.8751, 4.6941, 7.8548;
-#: Thomson, App. D; physics.md sec. 8)
+#: Thomson, App. D; docs/physics.md, sec. 8)
 CANTILEVER_OMEGA_U0 = (3.51601527, 22.03449156, 61.69721441)
 #: the pinned-pinned pipe's at u = 0: (n pi)^2
 PINNED_OMEGA_U0 = tuple((n * math.pi) ** 2 for n in (1, 2, 3))

@@ -1,4 +1,4 @@
-"""Equilibria and linear stability of a semi-discrete model (physics.md sec. 6).
+"""Equilibria and linear stability of a semi-discrete model (docs/physics.md, sec. 6).
 
 Linearize ``M(q) a = dL/dq - (d2L/dv dq) v + f`` at an equilibrium ``(q*, 0)``
 into the first-order companion form ``d/dt (dq, dv) = A (dq, dv)``; the
@@ -107,7 +107,7 @@ def leading_eigenvalue(a: np.ndarray) -> complex:
     return complex(ev[np.lexsort((-ev.imag, -ev.real))[0]])
 
 
-# --- fluid-conveying tubes: critical flow speed (physics.md sec. 6) ---------
+# --- fluid-conveying tubes: critical flow speed (docs/physics.md, sec. 6) ---
 
 #: the flow-speed scan: step and upper end of the search for the first crossing
 U_STEP, U_MAX = 0.25, 30.0

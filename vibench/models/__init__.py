@@ -1,4 +1,4 @@
-"""The physics, shared by every case and scheme (physics.md secs. 1-3, 7)."""
+"""The physics, shared by every case and scheme (docs/physics.md, secs. 1-3, 7)."""
 
 import vibench._jax  # noqa: F401  (float64)
 from vibench.models.rod2d import PlanarRod

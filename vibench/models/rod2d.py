@@ -2,7 +2,7 @@
 
 Nodes ``s_0 .. s_{N-1}`` with spacing ``h = L / (N - 1)``; node ``i`` carries
 ``(theta_i, x_i, y_i)``: the rotation ``Lambda_i = R(theta_i)`` about ``E3`` and
-the position ``r_i``.  Spatial strains of segment ``i`` (physics.md sec. 3,
+the position ``r_i``.  Spatial strains of segment ``i`` (docs/physics.md, sec. 3,
 planar restriction):
 
     Omega_i = (theta_i+1 - theta_i) / h

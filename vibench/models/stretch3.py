@@ -26,13 +26,13 @@ conservation law ``F_dot_i + D_i(u F) = 0`` with inflow flux ``A u0`` gives
     u_0 = (u0 - h v) / (1 + x),      u_1 = u0 - h v,
 
 and the talk's Lagrangian (with its overall ``|Gamma|`` factor, which for the
-fluid term is physics.md's ``rho Q |gamma + u Gamma|^2``, ``Q = A |Gamma|``):
+fluid term is docs/physics.md's ``rho Q |gamma + u Gamma|^2``, ``Q = A |Gamma|``):
 
     L = sum_i h |Gamma_i| [ 1/2 alpha gamma_i^2 + 1/2 rho A (gamma_i + u_i Gamma_i)^2
                             - 1/2 beta (Gamma_i - 1)^2 ]
 
 The outlet is open: Benjamin's force ``-xi rho A U (r_dot_L + U) dr_L/dx`` with
-the exit speed ``U = u_1`` enters by Lagrange-d'Alembert (physics.md sec. 1).
+the exit speed ``U = u_1`` enters by Lagrange-d'Alembert (docs/physics.md, sec. 1).
 Equilibria solve ``beta (x + 3 x^2 / 2) = rho A u0^2 (1/2 - xi)``: two branches
 that meet in a saddle-node at ``u0^2 = beta / (6 rho A (xi - 1/2))``.
 """

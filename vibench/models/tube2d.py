@@ -1,8 +1,8 @@
 """Planar fluid-conveying tube: the garden hose restricted to SE(2).
 
-The Gay-Balmaz-Putkaradze Lagrangian (physics.md sec. 1) on the planar rod of
+The Gay-Balmaz-Putkaradze Lagrangian (docs/physics.md, sec. 1) on the planar rod of
 ``rod2d`` (same nodes, strains and lumped masses), in the dimensionless scaling
-of physics.md sec. 8: ``L = 1``, ``EI = 1``, tube plus fluid mass per length
+of docs/physics.md, sec. 8: ``L = 1``, ``EI = 1``, tube plus fluid mass per length
 ``m + M = 1``, mass ratio ``beta = M``, flow speed ``u = U sqrt(M)``.
 
 Fluid.  Labels ``psi_k`` sit at the nodes, in volume units (``Q0 = 1``); they
@@ -25,7 +25,7 @@ units), and its kinetic energy, lumped like the tube's, is
     T_f = sum_i h rho Q_i [ (|r_dot_i|^2 + |r_dot_i+1|^2)/4
                             + u_i Gamma_i . (r_dot_i + r_dot_i+1)/2 + u_i^2 |Gamma_i|^2 / 2 ]
 
-(``Gamma_i = (r_i+1 - r_i)/h``: ``|r_dot + u r'|^2`` of physics.md sec. 1).
+(``Gamma_i = (r_i+1 - r_i)/h``: ``|r_dot + u r'|^2`` of docs/physics.md, sec. 1).
 It is written with the coefficients ``rho = beta``, ``rho U = sqrt(beta) u``
 and ``rho U^2 = u^2``, which stay finite at ``beta = 0`` (Beck's column: the
 fluid becomes a follower load).
@@ -39,7 +39,8 @@ of ``M U^2`` and diverge at ``pi sqrt 2`` instead of ``pi``.  An ambient
 V`` of the action, ``V = sum_i h F_i`` the tube's volume: it is in the
 Lagrangian, so supported pipes stay conservative.  With it the straight,
 unstretched tube with uniform flow is an equilibrium for every support, and
-the linearization is Paidoussis' equation (the tests check it against sec. 8).
+the linearization is Paidoussis' equation (the tests check it against docs/physics.md,
+sec. 8).
 
 Open outlet.  Benjamin's force on the outlet node, ``-rho Phi_L (r_dot_L +
 w_L d1(theta_L))``, enters by Lagrange-d'Alembert (Marsden & West 2001,

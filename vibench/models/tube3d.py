@@ -2,7 +2,7 @@
 
 Nodes ``s_0 .. s_N-1``; node ``i`` carries a rotation ``Lambda_i`` (a unit
 quaternion) and a position ``r_i``, the configuration space is
-``(SO(3) x R^3)^N`` (physics.md sec. 3), and velocities are
+``(SO(3) x R^3)^N`` (docs/physics.md, sec. 3), and velocities are
 left-trivialized: body angular velocities ``omega_i = (Lambda_i^-1
 Lambda_dot_i)^v`` and the nodes' velocities ``r_dot_i``.  The temporal
 retraction is the Cayley map (``vibench._lie``).  Spatial strains of
@@ -34,7 +34,7 @@ the quadratic law stands for a compliant section (a wall that gives under the
 bending pressure), a modelling choice of this suite.  ``nu = chi = 0`` is a
 constant section.  Kinetic energy
 of the fluid: lumped, at the segment's mean relative speed; its coefficients
-``rho = beta``, ``rho U = sqrt(beta) u``, ``rho U^2 = u^2`` (physics.md sec. 8).
+``rho = beta``, ``rho U = sqrt(beta) u``, ``rho U^2 = u^2`` (docs/physics.md, sec. 8).
 
 Configurations (``ends``):
 

@@ -18,7 +18,7 @@ from vibench.studies.long import per_case_blocks
 
 CASES = ("free-rod-3d", "fluid-ring")
 #: every Runge-Kutta method conserves linear invariants; angular momentum (quadratic) is
-#: the invariant that tells the families apart (physics.md sec. 5)
+#: the invariant that tells the families apart (docs/physics.md, sec. 5)
 DISCRIMINATING = "angular_momentum"
 
 

@@ -6,7 +6,7 @@ nodes: ``vibench._stability.node_ladder``) and a regularization ladder (``EA``,
 shear-rigid limit that the classical equation describes), and extrapolates each
 value by Richardson (``vibench._extrapolate``: the observed orders and the error
 rule are stated there).  The table sets each limit, with its error estimate,
-against the reference of physics.md sec. 8 and says whether the reference lies
+against the reference of docs/physics.md, sec. 8 and says whether the reference lies
 within the error bar (plus the reference's own rounding).  The hanging hose
 (``garden-hose-3d``, 9, 17, 33 nodes, stiffness from its ``EA = GA = 1e4``,
 ``rhoI = 1e-4``) is set against the independent Galerkin solution of
