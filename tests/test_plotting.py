@@ -142,7 +142,12 @@ def test_energy_history_semilogy_leaves_out_exact_zeros():
                                              hist["energy_error"]))
     (ax,) = plotting.energy_history(zero, title="energy").axes
     assert len(ax.get_lines()) == len(SCHEMES) - 1
-    assert any(f"exactly 0: {SCHEMES[0]}" in t.get_text() for t in ax.texts)
+    assert ax.get_title(loc="right") == f"exactly 0: {SCHEMES[0]}"  # above the axes
+    # a scheme without values (a run that blew up) is neither drawn nor called exact
+    blown = hist.assign(energy_error=np.where(hist["scheme"] == SCHEMES[0], np.nan,
+                                              hist["energy_error"]))
+    (ax,) = plotting.energy_history(blown, title="energy").axes
+    assert len(ax.get_lines()) == len(SCHEMES) - 1 and not ax.get_title(loc="right")
 
 
 def test_energy_history_on_a_log_time_axis_leaves_out_t_zero():
@@ -152,14 +157,17 @@ def test_energy_history_on_a_log_time_axis_leaves_out_t_zero():
     assert all(ln.get_xdata().min() > 0 and len(ln.get_xdata()) == 49 for ln in ax.get_lines())
 
 
-def test_momentum_history_two_panels_and_not_applicable():
-    fig = plotting.momentum_history(history_df())
-    linear, angular = fig.axes
-    assert len(linear.get_lines()) == len(SCHEMES)
-    assert len(angular.get_lines()) == 0
-    assert [t.get_text() for t in angular.texts] == ["not applicable"]
+def test_momentum_history_panels_only_for_momenta_with_values():
+    hist = history_df()
+    hist["angular_momentum_error"] = 2e-14 * hist["t"]
+    linear, angular = plotting.momentum_history(hist).axes
+    assert len(linear.get_lines()) == len(angular.get_lines()) == len(SCHEMES)
+    assert [linear.get_title(loc="left"), angular.get_title(loc="left")] == ["linear", "angular"]
+    # no empty "not applicable" panel beside one with data
+    (linear,) = plotting.momentum_history(history_df()).axes
+    assert len(linear.get_lines()) == len(SCHEMES) and not linear.texts
     fig = plotting.momentum_history(history_df(with_momentum=False))
-    assert all([t.get_text() for t in ax.texts] == ["not applicable"] for ax in fig.axes)
+    assert [[t.get_text() for t in ax.texts] for ax in fig.axes] == [["not applicable"]]
 
 
 def test_order_chart_slopes_and_declared_lines():
@@ -411,12 +419,32 @@ def test_axes_chart_one_panel_per_axis_with_targets_and_not_ok_note():
     lines = {ln.get_label(): ln for ln in energy.get_lines()}
     fixed, adaptive = lines["diffrax-tsit5, fixed"], lines["diffrax-tsit5, adaptive"]
     assert fixed.get_linestyle() == "-" and adaptive.get_linestyle() == "--"
-    assert adaptive.get_ydata()[-1] == pytest.approx(1e-17)  # an exact zero on the log axis
+    # an exact zero: a decade below the smallest positive energy error (1e-6), not at
+    # 1e-17, on a line marked "exactly 0"
+    assert adaptive.get_ydata()[-1] == 1e-7
+    assert energy.get_ylim()[0] > 1e-8
+    assert [t.get_text() for t in energy.texts] == ["exactly 0"]
     vi = lines["spacetime-vi (1 unstable/failed)"]
     assert list(vi.get_xdata()) == [1.0, 2.0]  # the unstable run is left out
     dotted = [ln for ln in conf.get_lines() if ln.get_linestyle() == ":"]
     assert sorted(ln.get_ydata()[0] for ln in dotted) == [1e-6, 1e-3]
-    assert [t.get_text() for t in energy.texts] == ["1 run not ok: not drawn"]
+    # the runs not ok are noted above the legend, off the data
+    assert conf.get_legend().get_title().get_text() == "1 run not ok: not drawn"
+
+
+def test_axes_chart_leaves_out_far_targets_and_names_schemes_with_no_run_ok():
+    df = long_time_df()
+    df.loc[df["scheme"] == "diffrax-tsit5", "energy_error"] *= 1e-10  # far below the targets
+    df = pd.concat([df, pd.DataFrame([{"scheme": "diffrax-heun", "dt": 1e-3, "status": "failed",
+                                       "wall_time_s": np.nan}])], ignore_index=True)
+    energy, conf = plotting.axes_chart(df, AXES, targets=(1e-3, 1e-12)).axes
+    assert sorted(ln.get_ydata()[0] for ln in energy.get_lines()
+                  if ln.get_linestyle() == ":") == [1e-12, 1e-3]
+    assert [ln.get_ydata()[0] for ln in conf.get_lines()
+            if ln.get_linestyle() == ":"] == [1e-3]  # 1e-12 is 8 decades below the data
+    legend = conf.get_legend()
+    assert "no run ok: diffrax-heun" in legend.get_title().get_text()
+    assert not any("diffrax-heun" in t.get_text() for t in legend.get_texts())
 
 
 def test_scaling_and_long_time_charts_on_empty_or_failed_frames():
@@ -435,11 +463,12 @@ def test_scaling_and_long_time_charts_on_empty_or_failed_frames():
 
 def test_momentum_history_adds_a_fluid_panel_when_present():
     hist = history_df()
+    hist["angular_momentum_error"] = 2e-14 * hist["t"]
     fig = plotting.momentum_history(hist)
     assert len(fig.axes) == 2
     hist["fluid_momentum_error"] = 1e-15 * hist["t"]
     fig = plotting.momentum_history(hist)
-    assert [ax.get_title() for ax in fig.axes] == ["linear", "angular", "fluid"]
+    assert [ax.get_title(loc="left") for ax in fig.axes] == ["linear", "angular", "fluid"]
     assert len(visible_lines(fig.axes[2])) == len(SCHEMES)
 
 
@@ -494,3 +523,75 @@ def test_the_critical_speed_chart_draws_no_line_across_a_mode_jump():
         (line,) = ax.get_lines()
         y = line.get_ydata()
         assert np.isnan(y).sum() == 1 and np.isnan(y[3])  # broken between samples 2 and 3
+
+
+# --- legends list only what is drawn; coinciding series stay visible and are named ------
+
+
+def legend_labels(fig):
+    return [t.get_text() for ax in fig.axes if ax.get_legend()
+            for t in ax.get_legend().get_texts()]
+
+
+def test_a_series_without_values_gets_no_legend_entry():
+    hist = history_df()
+    hist.loc[hist["scheme"] == "diffrax-tsit5", "energy_error"] = np.nan  # a run that blew up
+    fig = plotting.energy_history(hist)
+    assert legend_labels(fig) == ["spacetime-vi"]
+    assert [ln.get_label() for ln in visible_lines(fig.axes[0])] == ["spacetime-vi"]
+    # likewise a scheme with no successful timed run in the scaling chart
+    fig = plotting.scaling_chart(scaling_df().assign(
+        status=lambda d: np.where(d["scheme"] == "diffrax-tsit5", "failed", d["status"])))
+    assert not any(label.startswith("diffrax-tsit5") for label in legend_labels(fig))
+    assert "diffrax-tsit5" in fig.axes[0].get_legend().get_title().get_text()
+    # and a limit of the linear theory the table has no values of
+    table = pd.DataFrame({"scheme": ["spacetime-vi", "(h / c_axial)"],
+                          "EA=100": [1e-2, np.nan], "EA=1000": [3e-3, np.nan]})
+    fig = plotting.dt_stiffness_chart(pd.DataFrame(), table)
+    assert legend_labels(fig) == ["spacetime-vi"]
+
+
+def test_coinciding_series_are_named_and_drawn_as_rings():
+    df = convergence_df()
+    twin = df[df["scheme"] == "spacetime-vi"].assign(scheme="spacetime-vi-midpoint")
+    df = pd.concat([df, twin], ignore_index=True)
+    (ax,) = plotting.order_chart(df).axes
+    lines = {ln.get_label(): ln for ln in visible_lines(ax) if not ln.get_label().startswith("_")}
+    first = lines["spacetime-vi: order 2.00"]
+    ring = lines["spacetime-vi-midpoint: order 2.00 (= spacetime-vi)"]  # from the data
+    assert first.get_markerfacecolor() != "none" and ring.get_markerfacecolor() == "none"
+    assert ring.get_markersize() > first.get_markersize()
+    assert "spacetime-vi-midpoint: order 2.00 (= spacetime-vi)" in legend_labels(ax.figure)
+    # a scheme apart from the others keeps its filled marker and its plain label
+    assert lines["diffrax-tsit5: order 5.00"].get_markerfacecolor() != "none"
+    # no coincidence, no note: the plain chart is unchanged
+    assert not any("(=" in label for label in legend_labels(plotting.order_chart(
+        convergence_df())))
+
+
+def test_coincidence_is_found_whatever_the_order_of_the_rows():
+    df = stability_df()
+    df["case_growth_rate_measured"] = df["case_growth_rate_theory"]  # both schemes agree
+    df = pd.concat([df[df["scheme"] == SCHEMES[0]],
+                    df[df["scheme"] == SCHEMES[1]].iloc[::-1]], ignore_index=True)
+    ax_g = plotting.equilibria_chart(df).axes[1]
+    labels = [t.get_text() for t in ax_g.get_legend().get_texts()]
+    assert "spacetime-vi (= diffrax-tsit5)" in labels and "diffrax-tsit5" in labels
+    hollow = [c for c in ax_g.collections if c.get_label().startswith("spacetime-vi")]
+    assert len(hollow) == 1 and len(hollow[0].get_facecolors()) == 0  # a ring
+    # apart by more than a marker: neither note nor ring
+    df.loc[df["scheme"] == SCHEMES[0], "case_growth_rate_measured"] += 1.0
+    ax_g = plotting.equilibria_chart(df).axes[1]
+    assert not any("(=" in t.get_text() for t in ax_g.get_legend().get_texts())
+    assert all(len(c.get_facecolors()) for c in ax_g.collections if len(c.get_offsets()))
+
+
+def test_minor_log_labels_are_short_numbers():
+    fig = Figure()
+    ax = fig.add_subplot()
+    ax.plot([0.35, 3.8], [1.0, 2.0])
+    ax.set_xscale("log")
+    plotting._finish(fig, [ax], None)
+    fig.savefig(io.BytesIO(), format="png")
+    minor = [t.get_text() for t in ax.get_xticklabels(minor=True) if t.get_text()]
+    assert minor and all("e" not in t for t in minor)  # 0.4, 2, ... not 4e-01

@@ -10,11 +10,13 @@ from __future__ import annotations
 import hashlib
 import io
 import os
+import re
 
 import numpy as np
 import pandas as pd
+from matplotlib.container import ErrorbarContainer
 from matplotlib.figure import Figure
-from matplotlib.ticker import LogFormatter, NullLocator
+from matplotlib.ticker import LogFormatter, MaxNLocator, NullLocator
 
 from vibench._results import atomic_write_bytes
 
@@ -44,6 +46,9 @@ SCHEME_MARKERS: dict[str, str] = {
 _EXTRA_COLORS = ("#bcbd22", "#393b79", "#637939", "#8c6d31", "#843c39")
 _EXTRA_MARKERS = (">", "p", "h", "d", "8")
 _FLOOR = 1e-17  # below double rounding of a relative error; stands in for exact zeros on log axes
+# Fractions of the axes: two markers closer than _TOUCH hide each other; two series that
+# agree point for point within _SAME cannot be told apart on the chart.
+_TOUCH, _SAME = 0.01, 0.003
 
 
 def _base(label: str) -> str:
@@ -101,13 +106,129 @@ def _new_figure(ncols: int = 1, width: float = 7.0, height: float = 4.2):
     return fig, list(axes)
 
 
-def _legend(ax, source=None) -> None:
+def _legend(ax, source=None, title: str | None = None) -> None:
     # Outside the axes on the right, so the legend never hides data points; ``source``:
-    # the axes whose labelled series it lists (default ``ax``'s own).
+    # the axes whose labelled series it lists (default ``ax``'s own); ``title``: a note
+    # on what is not drawn, above the entries.
     handles, labels = (source or ax).get_legend_handles_labels()
-    if handles:
+    if handles or title:
         ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0),
-                  fontsize="small", frameon=False)
+                  fontsize="small", frameon=False, title=title, title_fontsize="small",
+                  alignment="left")
+
+
+def _series(ax) -> list[tuple[str, object, np.ndarray]]:
+    """The axes' labelled, drawn series in drawing order: (label, artist, points), the
+    points in fractions of the axes (NaN where not on the axes)."""
+    ax.get_xlim(), ax.get_ylim()  # settle autoscaled limits
+    to_axes = ax.transScale + ax.transLimits
+    bars = {c.lines[0]: c.get_label() for c in ax.containers
+            if isinstance(c, ErrorbarContainer)}
+    out = []
+    for artist in ax.get_children():
+        if artist in bars:
+            label, xy = bars[artist], artist.get_xydata()
+        elif artist in ax.lines:
+            label, xy = artist.get_label(), artist.get_xydata()
+        elif artist in ax.collections and artist.get_offset_transform() == ax.transData:
+            label, xy = artist.get_label(), artist.get_offsets()
+        else:
+            continue
+        xy = np.ma.filled(np.ma.asarray(xy, dtype=float), np.nan).reshape(-1, 2)
+        if str(label).startswith("_") or not np.isfinite(xy).all(axis=1).any():
+            continue
+        with np.errstate(all="ignore"):
+            pts = to_axes.transform(xy)
+        out.append((str(label), artist, np.where(np.isfinite(pts), pts, np.nan)))
+    return out
+
+
+def _has_marker(artist) -> bool:
+    return not hasattr(artist, "get_marker") or artist.get_marker() not in ("None", "", " ", None)
+
+
+def _gaps(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance (the larger of the two axes') from each point of ``a`` to each of ``b``."""
+    return np.abs(a[:, None, :] - b[None, :, :]).max(axis=-1)
+
+
+def _touches(a: np.ndarray, b: np.ndarray) -> bool:
+    return bool(np.any(_gaps(a, b) <= _TOUCH))
+
+
+def _ring(artist, grow: float) -> None:
+    """Hollow and ``grow`` times larger: a ring around the markers it would hide."""
+    if hasattr(artist, "set_markerfacecolor"):
+        artist.set_markerfacecolor("none")
+        artist.set_markersize(artist.get_markersize() * grow)
+    else:
+        edge = artist.get_facecolor()
+        artist.set_facecolor("none")
+        artist.set_edgecolor(edge)
+        artist.set_sizes(np.asarray(artist.get_sizes()) * grow**2)
+
+
+def _same(a: list, b: list) -> bool:
+    """Two series drawn on the same panels, each point of either within ``_SAME`` of a
+    point of the other (in any order: scatter rows need not come sorted)."""
+    if [ax for ax, _ in a] != [ax for ax, _ in b]:
+        return False
+    for (_, p), (_, q) in zip(a, b, strict=True):
+        p, q = p[np.isfinite(p).all(axis=1)], q[np.isfinite(q).all(axis=1)]
+        if p.shape != q.shape:
+            return False
+        if np.abs(p - q).max(initial=0.0) <= _SAME:
+            continue
+        if len(p) > 500:  # long lines are compared in order only
+            return False
+        gaps = _gaps(p, q) <= _SAME
+        if not (gaps.any(axis=0).all() and gaps.any(axis=1).all()):
+            return False
+    return True
+
+
+def _name(label: str) -> str:
+    # "spacetime-vi: order 2.01" and "symplectic-euler (2 unstable/failed), fixed" name a
+    # scheme by their first word; a label without that form names itself
+    m = re.match(r"(\S+?)[:,]?(?: \(|: |, |$)", label)
+    return m.group(1) if m else label
+
+
+def _mark_coincident(axes) -> None:
+    """Keep every labelled series visible, and say where two cannot be told apart.
+
+    A series with a marker within ``_TOUCH`` of an earlier series' marker on some panel
+    is drawn hollow and larger than every marker it touches, a ring around them, on
+    every panel (one style per series, as the shared legend shows it).  A series that
+    agrees with an earlier one point for point within ``_SAME`` on every panel that
+    draws either is labelled "B (= A)".  Call it before the legend.
+    """
+    points: dict[str, list] = {}  # label -> [(panel, points)]
+    artists: dict[str, list] = {}  # label -> its artists, each with the one to relabel
+    rank: dict[str, int] = {}
+    for ax in axes:
+        bars = {c.lines[0]: c for c in ax.containers if isinstance(c, ErrorbarContainer)}
+        here: dict[str, np.ndarray] = {}
+        for label, artist, pts in _series(ax):
+            points.setdefault(label, []).append((ax, pts))
+            artists.setdefault(label, []).append((artist, bars.get(artist, artist)))
+            if not _has_marker(artist):
+                continue
+            near = [rank[lab] for lab, q in here.items() if _touches(pts, q)]
+            rank[label] = max(rank.get(label, 0), 1 + max(near) if near else 0)
+            here[label] = pts
+    for label, r in rank.items():
+        for artist, _ in artists[label]:
+            if r and _has_marker(artist):
+                _ring(artist, 1.0 + 0.3 * r)
+    roots: list[str] = []
+    for label, drawn in points.items():
+        root = next((r for r in roots if _same(points[r], drawn)), None)
+        if root is None:
+            roots.append(label)
+            continue
+        for _, named in artists[label]:
+            named.set_label(f"{label} (= {_name(root)})")
 
 
 def _note(ax, text: str) -> None:
@@ -121,6 +242,33 @@ def _blank(ax, text: str) -> None:
     ax.set_yticks([])
 
 
+class _ShortLogFormatter(LogFormatter):
+    """The minor ticks LogFormatter would label, written short: 0.4, 2, 3e-05."""
+
+    def __call__(self, x, pos=None):
+        return f"{x:.3g}" if super().__call__(x, pos) else ""
+
+
+def _zero_floor(values) -> float:
+    """Where an exact zero is drawn on a log axis: a decade below the decade of the
+    smallest positive value (so the axis keeps the data's range), else ``_FLOOR``."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v) & (v > 0)]
+    return float(10.0 ** (np.floor(np.log10(v.min())) - 1)) if v.size else _FLOOR
+
+
+def _zero_line(ax, floor: float) -> None:
+    # the stand-in for exact zeros, marked as such at the right edge
+    ax.axhline(floor, color="0.6", lw=0.8)
+    ax.annotate("exactly 0", (1.0, floor), xycoords=("axes fraction", "data"), ha="right",
+                va="bottom", fontsize="x-small", color="0.4")
+
+
+def _corner(ax, text: str) -> None:
+    # a note on the panel that names what it does not draw: above the axes, never on data
+    ax.set_title(text, loc="right", fontsize="x-small", color="0.3")
+
+
 def _finish(fig: Figure, axes, title: str | None) -> Figure:
     for ax in axes:
         ax.grid(True, which="major", alpha=0.3)
@@ -128,7 +276,7 @@ def _finish(fig: Figure, axes, title: str | None) -> Figure:
         # collide; plain short numbers in a smaller font do not.
         for axis, scale in ((ax.xaxis, ax.get_xscale()), (ax.yaxis, ax.get_yscale())):
             if scale == "log":
-                axis.set_minor_formatter(LogFormatter(labelOnlyBase=False))
+                axis.set_minor_formatter(_ShortLogFormatter(labelOnlyBase=False))
                 axis.set_tick_params(which="minor", labelsize="x-small")
     if title:
         fig.suptitle(title)
@@ -188,11 +336,11 @@ def _precision_series(ax, df: pd.DataFrame, ycol: str, floor: float | None = Non
             ax.plot(x, y, ls=ls, label=label + (f", {kind}" if both else ""), **style)
             drawn += len(x)
             label = scheme
-        if label != scheme:  # no line carried the count of the runs not ok
-            ax.plot([], [], ls="none", label=label, **style)
         # Failed cells have no error, so mark their wall time as hollow markers on the top edge.
-        xb = wall[bad & _positive(wall)].to_numpy()
-        if failed == "markers" and xb.size:
+        xb = wall[bad & _positive(wall)].to_numpy() if failed == "markers" else np.array([])
+        if label != scheme and xb.size:  # no line carried the count of the runs not ok
+            ax.plot([], [], ls="none", label=label, **style)
+        if xb.size:
             ax.scatter(xb, np.full(xb.size, 0.97), transform=ax.get_xaxis_transform(),
                        facecolors="none", edgecolors=style["color"], marker=style["marker"])
             drew_failed = True
@@ -214,19 +362,21 @@ def work_precision(df: pd.DataFrame, title: str | None = None) -> Figure:
     ax.set_yscale("log")
     ax.set_xlabel("wall time [s] (compile excluded)")
     ax.set_ylabel("max error vs reference")
+    _mark_coincident([ax])
     _legend(ax)
     return _finish(fig, [ax], title)
 
 
-def _merged_legend(axes) -> None:
+def _merged_legend(axes, title: str | None = None) -> None:
     """One legend, right of the last panel, with every label of every panel once."""
     seen: dict[str, object] = {}
     for ax in axes:
         for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
             seen.setdefault(label, handle)
-    if seen:
+    if seen or title:
         axes[-1].legend(list(seen.values()), list(seen), loc="upper left",
-                        bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+                        bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False,
+                        title=title, title_fontsize="small", alignment="left")
 
 
 def axes_chart(df: pd.DataFrame, axes: list[tuple[str, str]], title: str | None = None,
@@ -234,29 +384,39 @@ def axes_chart(df: pd.DataFrame, axes: list[tuple[str, str]], title: str | None 
     """One panel per accuracy axis ``(column, what)``: its error against wall time (log-log).
 
     The series are those of :func:`work_precision` (fixed steps solid, adaptive
-    dashed, runs not ok left out and noted); dotted lines mark ``targets``.  An
-    error of exactly 0 is drawn at 1e-17.
+    dashed, runs not ok left out and noted above the legend); dotted lines mark the
+    ``targets`` within two decades of a panel's data.  An error of exactly 0 is drawn
+    a decade below the panel's smallest positive error, on a line marked so.
     """
     n = max(1, len(axes))
     fig, panels = _new_figure(ncols=n, width=min(4.2 * n + 2.0, 18.0), height=4.0)
-    bad = int((~_is_ok(df)).sum()) if len(df) else 0
+    ok = _is_ok(df)
+    wall = _num(df, "wall_time_s")
     for ax, (col, what) in zip(panels, axes, strict=False):
-        if not _precision_series(ax, df, col, floor=_FLOOR, failed="note"):
+        y = _num(df, col).where(ok & _positive(wall))
+        floor = _zero_floor(y)
+        if not _precision_series(ax, df, col, floor=floor, failed="note"):
             _note(ax, "no successful runs with this measure and a time")
             ax.set_xlim(1e-3, 1e1)
             ax.set_ylim(1e-12, 1e0)
-        for t in targets:
-            ax.axhline(t, ls=":", lw=1.0, color="0.35")
+        elif (y == 0).any():
+            _zero_line(ax, floor)
+        drawn = y[y > 0]
+        for t in targets:  # a target far from every value would only squash the data
+            if drawn.empty or drawn.min() / 100 <= t <= drawn.max() * 100:
+                ax.axhline(t, ls=":", lw=1.0, color="0.35")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("wall time [s]")
         ax.set_ylabel(col)
         ax.set_title(what, fontsize="medium")
-    if bad:
-        panels[0].text(0.02, 0.02, f"{bad} run{'s' if bad > 1 else ''} not ok: not drawn",
-                       transform=panels[0].transAxes, ha="left", va="bottom",
-                       fontsize="small", color="0.4")
-    _merged_legend(panels)
+    bad = int((~ok).sum()) if len(df) else 0
+    none_ok = [s for s in _schemes(df) if not (df["scheme"].astype(object).eq(s) & ok).any()]
+    note = [f"{bad} run{'s' if bad > 1 else ''} not ok: not drawn"] if bad else []
+    if none_ok:
+        note.append("no run ok: " + ", ".join(none_ok))
+    _mark_coincident(panels)
+    _merged_legend(panels, "\n".join(note) or None)
     return _finish(fig, panels, title)
 
 
@@ -287,8 +447,12 @@ def scaling_chart(df: pd.DataFrame, title: str | None = None) -> Figure:
     pts = scaling_points(df)
     best = pts.groupby(["scheme", "nodes"], sort=True)["per_step"].min().reset_index()
     ok = _is_ok(df)
+    untimed = []
     for scheme in _schemes(df):
         line = best[best["scheme"] == scheme]
+        if line.empty:
+            untimed.append(scheme)
+            continue
         bad = int((df["scheme"].astype(object).eq(scheme) & ~ok).sum())
         ax.plot(line["nodes"], line["per_step"] * 1e6, color=scheme_color(scheme),
                 marker=scheme_marker(scheme), label=scheme + (f" ({bad} not ok)" if bad else ""))
@@ -304,7 +468,9 @@ def scaling_chart(df: pd.DataFrame, title: str | None = None) -> Figure:
         ax.set_yscale("log")
     _node_axis(ax, best["nodes"], "nodes N")
     ax.set_ylabel("wall time per step [µs] (compile excluded)")
-    _legend(ax)
+    _mark_coincident([ax])
+    _legend(ax, title=("no successful timed run: " + ", ".join(untimed))
+            if untimed and not best.empty else None)
     return _finish(fig, [ax], title)
 
 
@@ -329,19 +495,21 @@ def _history_panel(ax, hist: pd.DataFrame, column: str, ylabel: str,
     exact = []
     for scheme in _schemes(hist):
         # exact zeros (the initial state, an invariant kept to the last bit) have no
-        # place on a log axis: left out, and a scheme with nothing else is named apart
-        mine = hist["scheme"].astype(object).eq(scheme) & np.isfinite(values) & (values != 0)
+        # place on a log axis: left out, and a scheme with nothing else is named apart;
+        # a scheme without values (a run that blew up) is not drawn
+        finite = hist["scheme"].astype(object).eq(scheme) & np.isfinite(values)
         if log_time:  # t = 0 has no place on a log axis
-            mine &= t > 0
+            finite &= t > 0
+        mine = finite & (values != 0)
         if not mine.any():
-            exact.append(scheme)
+            if finite.any():
+                exact.append(scheme)
             continue
         order = np.argsort(t[mine].to_numpy(), kind="stable")
         y = np.abs(values[mine].to_numpy()[order])
         ax.plot(t[mine].to_numpy()[order], y, color=scheme_color(scheme), lw=1.2, label=scheme)
     if exact:
-        ax.text(0.02, 0.02, "exactly 0: " + ", ".join(exact), transform=ax.transAxes,
-                fontsize="small", color="0.3", va="bottom")
+        _corner(ax, "exactly 0: " + ", ".join(exact))
     ax.set_yscale("log")
     if log_time:
         ax.set_xscale("log")
@@ -359,36 +527,40 @@ _HISTORY_LABELS = {
 
 def energy_history(hist: pd.DataFrame, title: str | None = None,
                    column: str = "energy_error", log_time: bool = False) -> Figure:
-    """|relative energy error| against time per scheme (zeros clipped to 1e-17); on a log
+    """|relative energy error| against time per scheme (exact zeros left out and named); on a log
     time axis with ``log_time`` (long horizons: bounded and drifting errors apart)."""
     fig, (ax,) = _new_figure()
     _history_panel(ax, hist, column, _HISTORY_LABELS.get(column, f"|{column}|"), log_time)
+    _mark_coincident([ax])
     _legend(ax)
     return _finish(fig, [ax], title)
 
 
 def volume_history(hist: pd.DataFrame, title: str | None = None) -> Figure:
-    """|volume error| against time per scheme (zeros clipped to 1e-17)."""
+    """|volume error| against time per scheme (exact zeros left out and named)."""
     return energy_history(hist, title, column="volume_error")
 
 
 def momentum_history(hist: pd.DataFrame, title: str | None = None) -> Figure:
     """Linear and angular momentum errors against time, side by side (and the fluid's
-    momentum, where the history has it: a closed loop of fluid)."""
-    panels = [("momentum_error", "linear"), ("angular_momentum_error", "angular")]
-    if np.isfinite(_num(hist, "fluid_momentum_error")).any():
-        panels.append(("fluid_momentum_error", "fluid"))
-    fig, axes = _new_figure(ncols=len(panels), width=4.5 * len(panels), height=3.8)
+    momentum: a closed loop of fluid); a momentum the history has no values of gets no
+    panel (one "not applicable" panel where it has none at all)."""
+    panels = [(col, name) for col, name in (("momentum_error", "linear"),
+                                            ("angular_momentum_error", "angular"),
+                                            ("fluid_momentum_error", "fluid"))
+              if np.isfinite(_num(hist, col)).any()] or [("momentum_error", "linear")]
+    fig, axes = _new_figure(ncols=len(panels), width=max(7.0, 4.5 * len(panels)),
+                            height=3.8)
     for ax, (col, name) in zip(axes, panels, strict=True):
         _history_panel(ax, hist, col, f"{name} momentum error")
-        ax.set_title(name, fontsize="medium")
-    with_lines = [ax for ax in axes if ax.lines]
-    _legend(with_lines[-1] if with_lines else axes[-1])
+        ax.set_title(name, fontsize="medium", loc="left")
+    _mark_coincident(axes)
+    _merged_legend(axes)
     return _finish(fig, axes, title)
 
 
 def rotation_history(hist: pd.DataFrame, title: str | None = None) -> Figure:
-    """max_i | |quaternion_i| - 1 | against time per scheme (zeros clipped to 1e-17)."""
+    """max_i | |quaternion_i| - 1 | against time per scheme (exact zeros left out and named)."""
     return energy_history(hist, title, column="rotation_drift")
 
 
@@ -429,7 +601,8 @@ def whirl_chart(hist: pd.DataFrame, title: str | None = None) -> Figure:
         tip = r[:, -1]
         color = scheme_color(scheme)
         ax = fig.add_subplot(rows, 3, 3 * i + 1)
-        ax.plot(t, np.maximum(np.hypot(tip[:, 1], tip[:, 2]), _FLOOR), color=color, lw=1.0)
+        dist = np.hypot(tip[:, 1], tip[:, 2])
+        ax.plot(t, np.maximum(dist, _zero_floor(dist)), color=color, lw=1.0)
         ax.set_yscale("log")
         ax.set_xlabel("t")
         ax.set_ylabel("tip distance from the axis")
@@ -450,9 +623,13 @@ def whirl_chart(hist: pd.DataFrame, title: str | None = None) -> Figure:
         space.set_xlim(-reach, reach)
         space.set_ylim(-reach, reach)
         space.set_box_aspect((1.0, 1.0, 1.6), zoom=0.85)
-        space.set_xlabel("y")
-        space.set_ylabel("z")
-        space.set_zlabel("-x")
+        for axis in (space.xaxis, space.yaxis, space.zaxis):  # few ticks: none collide
+            axis.set_major_locator(MaxNLocator(3))
+        space.tick_params(labelsize="x-small", pad=0)
+        space.set_xlabel("y", labelpad=-6)
+        space.set_ylabel("z", labelpad=-6)
+        space.set_zlabel("-x", labelpad=6)
+        space.zaxis.set_tick_params(pad=4)
         space.set_title(f"centreline, last {_SNAP_SPAN:g} of t", fontsize="medium")
         flat += [ax, top]
     return _finish(fig, flat, title)
@@ -491,8 +668,9 @@ def order_chart(df: pd.DataFrame, title: str | None = None) -> Figure:
         color = scheme_color(scheme)
         from vibench._metrics import windowed_order
 
+        p_obs = windowed_order(x, y)[0]
         ax.plot(x, y, marker=scheme_marker(scheme), color=color,
-                label=f"{scheme}: order {windowed_order(x, y)[0]:.2f}")
+                label=f"{scheme}: order " + (f"{p_obs:.2f}" if np.isfinite(p_obs) else "—"))
         p = g["temporal_order"].dropna()
         if len(p) and np.unique(x).size >= 2:
             _declared_line(ax, x, y, float(p.iloc[0]), color)
@@ -505,6 +683,7 @@ def order_chart(df: pd.DataFrame, title: str | None = None) -> Figure:
     ax.set_yscale("log")
     ax.set_xlabel("time step dt")
     ax.set_ylabel("max error vs reference")
+    _mark_coincident([ax])
     _legend(ax)
     return _finish(fig, [ax], title)
 
@@ -514,7 +693,8 @@ _BRANCH_STYLES = (("k", "-"), ("0.45", "--"), ("#8c6d31", "-."), ("#393b79", ":"
 
 def _equilibria(df: pd.DataFrame) -> pd.DataFrame:
     """One row per (branch, u0): the theory columns are repeated on every scheme's row."""
-    branch = df["case_branch"].astype(str) if "case_branch" in df else "equilibrium"
+    branch = (df["case_branch"].map(lambda b: f"{b:g}" if isinstance(b, float) else str(b))
+              if "case_branch" in df else "equilibrium")
     eq = pd.DataFrame({
         "branch": branch,
         "u0": _num(df, "case_u0"),
@@ -549,6 +729,7 @@ def equilibria_chart(df: pd.DataFrame, title: str | None = None) -> Figure:
     ax_x.set(xlabel="flow speed u0", ylabel="equilibrium x*")
     ax_x.set_title("filled: stable, hollow: unstable", fontsize="medium")
     ax_g.set(xlabel="flow speed u0", ylabel="growth rate (Re of leading eigenvalue)")
+    _mark_coincident([ax_x, ax_g])
     _legend(ax_x)
     _legend(ax_g)
     return _finish(fig, [ax_x, ax_g], title)
@@ -562,13 +743,17 @@ def apparent_speed_chart(app: pd.DataFrame, title: str | None = None,
 
     ``app`` has the columns of ``vibench.studies.flutter.apparent_critical_speed``;
     only the schemes with an apparent speed are drawn; a shift of exactly 0 is drawn
-    at 1e-16.
+    a decade below the smallest nonzero one, on a line marked so.
     """
     fig, (left, right) = _new_figure(2, width=11.0)
     dt, u_app = _num(app, "dt"), _num(app, "u_app")
     u_c, width = _num(app, "u_critical"), _num(app, "bracket")
-    shift = _num(app, "rel_shift").abs().clip(lower=1e-16)
     good = _positive(dt) & np.isfinite(u_app)
+    shift = _num(app, "rel_shift").abs().where(good)
+    floor = _zero_floor(shift)
+    if (shift == 0).any():
+        _zero_line(right, floor)
+    shift = shift.clip(lower=floor)
     for scheme in _schemes(app):
         mine = (app["scheme"].astype(object).eq(scheme) & good).to_numpy()
         if not mine.any():
@@ -579,7 +764,7 @@ def apparent_speed_chart(app: pd.DataFrame, title: str | None = None,
         err = (0.5 * width * u_c)[mine].to_numpy()[order]
         left.errorbar(x, u_app[mine].to_numpy()[order], yerr=np.nan_to_num(err), label=scheme,
                       capsize=2, **style)
-        right.plot(x, shift[mine].to_numpy()[order], **style)
+        right.plot(x, shift[mine].to_numpy()[order], label=scheme, **style)
     crit = u_c[np.isfinite(u_c)]
     if len(crit):
         left.axhline(float(crit.iloc[0]), color="0.3", linestyle="--", linewidth=1,
@@ -601,6 +786,7 @@ def apparent_speed_chart(app: pd.DataFrame, title: str | None = None,
             ax.set_xlim((span.min() / 2, span.max() * 2) if len(span) else (1e-4, 1e-1))
     left.set_ylabel("apparent u_cf")
     right.set_ylabel("|apparent u_cf / linear theory - 1|")
+    _mark_coincident([left, right])
     _legend(right, source=left)
     return _finish(fig, [left, right], title)
 
@@ -659,11 +845,12 @@ def dt_stiffness_chart(df: pd.DataFrame, table: pd.DataFrame,
     for _, row in table.iterrows():
         name = str(row["scheme"])
         y = pd.to_numeric(row[cols], errors="coerce").to_numpy(float)
-        if name.startswith("("):
-            ax.plot(ea, y, ls="--", color="0.3" if "omega" in name else "0.6", lw=1.2,
-                    label=name.strip("()"))
-            continue
         good = np.isfinite(y)
+        if name.startswith("("):
+            if good.any():
+                ax.plot(ea, y, ls="--", color="0.3" if "omega" in name else "0.6", lw=1.2,
+                        label=name.strip("()"))
+            continue
         if good.any():
             ax.plot(ea[good], y[good], color=scheme_color(name), marker=scheme_marker(name),
                     label=name)
@@ -674,6 +861,7 @@ def dt_stiffness_chart(df: pd.DataFrame, table: pd.DataFrame,
     ax.set_yscale("log")
     ax.set_xlabel("EA = GA")
     ax.set_ylabel("largest stable dt")
+    _mark_coincident([ax])
     _legend(ax)
     return _finish(fig, [ax], title)
 

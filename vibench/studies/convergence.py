@@ -105,8 +105,9 @@ class Convergence(AbstractStudy):
             Table(rp.present(rows, CONVERGENCE_COLUMNS)),
             Image(f"{CASE}-work-precision", f"{CASE}, {setup}: work-precision",
                   plots.work_precision(rows, f"{CASE}: work-precision\n{setup}")),
-            Image(f"{CASE}-order", f"{CASE}, {setup}: error against time step",
-                  plots.order_chart(rows, f"{CASE}: observed order\n{setup}")),
+            *([Image(f"{CASE}-order", f"{CASE}, {setup}: error against time step",
+                     plots.order_chart(rows, f"{CASE}: observed order\n{setup}"))]
+              if not plots.convergence_points(rows).empty else []),  # no fixed-step run ok
             Para("Observed order: least-squares slope of log error against log dt over "
                  "the asymptotic window, the four finest successful fixed-step rungs whose "
                  "error lies in [1e-10, 1e-2] (clear of the reference's accuracy and of "

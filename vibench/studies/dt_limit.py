@@ -192,7 +192,8 @@ class DtLimit(AbstractStudy):
         if len(cant):
             out += [
                 Image(f"{CASE}-dt-limit", f"{CASE}: dt-stability map",
-                      plots.dt_limit_chart(cant, f"{CASE}: dt-stability map")),
+                      plots.dt_limit_chart(cant, f"{CASE}: dt-stability map "
+                                                 f"({STEPS} steps per try)")),
                 Para(f"Largest stable dt found by bisection ({STEPS} steps per try, to a "
                      f"factor {RESOLUTION:.3f}: two digits), per scheme and number of nodes "
                      "(unstable and failed tries are part of the bisection, shown hollow "

@@ -361,7 +361,9 @@ class Flutter(AbstractStudy):
         gone = "; ".join(f"`{r.scheme}` at dt = {rp.fmt_value(r.dt)}: {r.note}"
                          for r in missing.itertuples())
         return [
-            Image(f"{CASE}-flutter-speed", title, plots.apparent_speed_chart(app, title, U_TOL)),
+            # no scheme with an apparent speed: no chart of nothing
+            *([Image(f"{CASE}-flutter-speed", title, plots.apparent_speed_chart(app, title, U_TOL))]
+              if rp.has_values(app, "u_app") else []),
             Para("Apparent critical speed u_app: the flow speed where the growth rate each "
                  "scheme measures (its run projected on the linear theory's left flutter "
                  "eigenvector) changes sign, bracketed per scheme and dt to "

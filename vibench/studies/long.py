@@ -75,26 +75,28 @@ def history_blocks(store, case: str, rows: pd.DataFrame) -> list:
     from vibench import _plotting as plots
 
     name = rp.slug(case)
+    nodes, horizon = rp.unique_text(rows, "nodes"), rp.unique_text(rows, "t_final")
+    where = case + (f", {nodes} nodes" if nodes else "") + (f", t = {horizon}" if horizon else "")
     blocks: list = []
     energy_col = "energy_error"
     if not rp.has_values(hist, energy_col) and rp.has_values(hist, "energy_balance_error"):
         energy_col = "energy_balance_error"  # open systems: the balance is what is conserved
     if rp.has_values(hist, energy_col):
         blocks.append(Image(f"{name}-energy", f"{case}: energy error over time",
-                            plots.energy_history(hist, f"{case}: energy", column=energy_col)))
+                            plots.energy_history(hist, f"{where}: energy", column=energy_col)))
     if energy_col != "energy_balance_error" and rp.has_values(hist, "energy_balance_error"):
         blocks.append(Image(f"{name}-energy-balance", f"{case}: energy balance over time",
-                            plots.energy_history(hist, f"{case}: energy balance",
+                            plots.energy_history(hist, f"{where}: energy balance",
                                                  column="energy_balance_error")))
     if rp.has_values(hist, "volume_error"):
         blocks.append(Image(f"{name}-volume", f"{case}: volume error over time",
-                            plots.volume_history(hist, f"{case}: volume")))
+                            plots.volume_history(hist, f"{where}: volume")))
     if rp.has_values(hist, "momentum_error") or rp.has_values(hist, "angular_momentum_error"):
         blocks.append(Image(f"{name}-momentum", f"{case}: momentum errors over time",
-                            plots.momentum_history(hist, f"{case}: momenta")))
+                            plots.momentum_history(hist, f"{where}: momenta")))
     if rp.has_values(hist, "rotation_drift"):
         blocks.append(Image(f"{name}-rotation", f"{case}: quaternion norm drift over time",
-                            plots.rotation_history(hist, f"{case}: rotation drift")))
+                            plots.rotation_history(hist, f"{where}: rotation drift")))
         blocks.append(Para(ROTATION_NOTE))
     return blocks
 

@@ -87,7 +87,8 @@ def scaling_blocks(case: str, rows: pd.DataFrame) -> list:
     ratio_col = f"vs {SCALING_REF_SCHEME} at N={SCALING_REF_NODES}"
     return blocks + [
         Image(f"{rp.slug(case)}-scaling", f"{case}: wall time per step against nodes",
-              plots.scaling_chart(rows, f"{case}: cost per step")),
+              plots.scaling_chart(rows, f"{case}: cost per step"
+                                  + (f" ({setup})" if setup else ""))),
         Para("Wall time per step (`wall_time_s / num_steps`) in microseconds"
              + (f" ({setup})" if setup else "") + "; `slope`: least-squares slope of log time "
              "against log N between the smallest and largest N the scheme ran (1: linear in "
