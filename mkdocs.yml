@@ -11,6 +11,7 @@ nav:
   - Physics: physics.md
   - Schemes: schemes.md
   - Metrics: metrics.md
+  - Studies: studies.md
   - Results: results.md
   - Comparing runs: compare.md
   - Extending: extending.md

@@ -81,3 +81,11 @@ def test_docstring_citations_name_existing_pages_and_sections():
             for cited in re.findall(r"docs/physics\.md,? secs?\. ([0-9][0-9, -]*)", text):
                 for n in re.findall(r"\d+", cited):
                     assert n in sections, f"{path}: cites docs/physics.md sec. {n}"
+
+
+def test_every_study_is_documented():
+    from vibench._bench import studies
+
+    page = _page("studies.md")
+    for study in studies():
+        assert f"| `{study.name}` | {study.title} | {study.question} |" in page, study.name

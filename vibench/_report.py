@@ -15,6 +15,7 @@ import base64
 import html
 import json
 import math
+import os
 import re
 import warnings
 from dataclasses import dataclass
@@ -59,6 +60,15 @@ class Image:
     name: str  # file stem under figures/
     caption: str
     figure: Any  # matplotlib Figure, saved by write_report
+
+
+@dataclass(frozen=True)
+class Animation:
+    """An animated GIF under figures/: embedded in the HTML report, linked from the Markdown."""
+
+    name: str  # file stem under figures/
+    caption: str
+    write: Any  # write(path) -> bool: False when there is nothing to animate
 
 
 # --- formatting ---------------------------------------------------------------------
@@ -343,6 +353,8 @@ def to_markdown(blocks: list) -> str:
             parts.append(markdown_table(b.frame) if len(b.frame) else "_(no rows)_")
         elif isinstance(b, Image):
             parts.append(f"![{b.caption}](figures/{b.name}.png)")
+        elif isinstance(b, Animation):
+            parts.append(f"Animation: [{b.caption}](figures/{b.name}.gif) (GIF).")
         elif isinstance(b, Contents):
             parts.append("\n".join(f"- [{t}](#{anchor(t)})" for t in b.titles))
     return "\n\n".join(parts) + "\n"
@@ -395,6 +407,11 @@ def _html_block(b: Any, fig_dir: Path) -> str:
         alt = html.escape(b.caption)
         return (f'<figure><img src="data:image/png;base64,{data}" alt="{alt}">'
                 f"<figcaption>{alt}</figcaption></figure>")
+    if isinstance(b, Animation):
+        data = base64.b64encode((fig_dir / f"{b.name}.gif").read_bytes()).decode("ascii")
+        alt = html.escape(b.caption)
+        return (f'<figure><img src="data:image/gif;base64,{data}" alt="{alt}">'
+                f"<figcaption>{alt} (animation)</figcaption></figure>")
     return ""
 
 
@@ -425,9 +442,22 @@ def write_report(out_dir: str | Path) -> dict[str, Path]:
         for img in images:
             save_png(img.figure, fig_dir / f"{img.name}.png")
             written[f"figures/{img.name}.png"] = fig_dir / f"{img.name}.png"
+    # an animation with nothing to draw leaves the report
+    moving = []
+    for anim in (b for b in blocks if isinstance(b, Animation)):
+        fig_dir.mkdir(exist_ok=True)
+        path = fig_dir / f"{anim.name}.gif"
+        tmp = path.with_suffix(".tmp.gif")
+        if anim.write(tmp):
+            os.replace(tmp, path)
+            written[f"figures/{anim.name}.gif"] = path
+            moving.append(anim.name)
+        else:
+            tmp.unlink(missing_ok=True)
+    blocks = [b for b in blocks if not isinstance(b, Animation) or b.name in moving]
     if fig_dir.is_dir():  # figures of an earlier report that this one no longer draws
-        for old in fig_dir.glob("*.png"):
-            if old.stem not in names:
+        for old in [*fig_dir.glob("*.png"), *fig_dir.glob("*.gif")]:
+            if old.stem not in names + moving:
                 old.unlink()
     pages = {"report.md": to_markdown(blocks), "report.html": to_html(blocks, fig_dir)}
     for name, text in pages.items():

@@ -28,8 +28,20 @@ from vibench.conformance import CHECK_FRAMES, smoke_setup
 CASE = "garden-hose-3d"
 #: past the growth to the limit cycle (t ~ 2) by about ten of its periods
 WHIRL_T, WHIRL_DT = 3.0, 1e-4
-WHIRL_COLUMNS = ["scheme", "nodes", "dt", "steps", "status", "wall_time_s", "compile_time_s",
-                 "newton_iterations", "energy_balance_error", "volume_error", "rotation_drift",
+#: the tolerances of an adaptive representative (rtol = atol)
+WHIRL_TOL = 1e-6
+WHIRL_FRAMES = 401
+#: the ``scene`` study's ladder on the whirl, (nodes, dt), for the implicit symplectic
+#: variational schemes (the ones that step past the explicit limit, 2e-4 here): the
+#: Richardson limits of the limit cycle over 24, 32, 48 nodes at dt 1e-3 (there its time
+#: error is below 1e-4 relative: measured against spacetime-vi at 1e-4) and candidates at
+#: dt 4e-3.  It stops at 48: at 64 nodes the model's regularization (EA = GA = 1e4, rhoI =
+#: 1e-4) has a shear-rotation mode (omega ~ 1e4) that flutters from u = 6.01, below the
+#: case's u = 7.58 (the bending flutter's u_cf is 6.32-6.33 from 16 to 48 nodes)
+WHIRL_LADDER = ((24, 4e-3), (32, 4e-3), (48, 4e-3), (24, 1e-3), (32, 1e-3), (48, 1e-3))
+WHIRL_COLUMNS = ["scheme", "nodes", "dt", "rtol", "steps", "num_steps", "status",
+                 "wall_time_s", "compile_time_s", "newton_iterations", "energy_balance_error",
+                 "volume_error", "rotation_drift",
                  "case_u", "case_u_critical", "case_tip_amplitude"]
 SECTION = (("nu", 0.3), ("chi", 0.5), ("EA", 1e3), ("GA", 1e3), ("rhoI", 1e-3),
            ("beta", 0.5), ("u", 2.0), ("amplitude", 0.05))
@@ -56,17 +68,53 @@ class Whirl(AbstractStudy):
     histories: ClassVar[bool] = True
 
     def cells(self, plan: Plan) -> list[Cell]:
-        if plan.quick:
+        """Each family's representative at the case's nodes: a fixed-step scheme at
+        ``WHIRL_DT``, an adaptive one at ``WHIRL_TOL`` (as a user runs it)."""
+        if plan.quick or not plan.has_case(CASE):
             return []  # minutes per Runge-Kutta run: the quick grid leaves it out
         steps = int(round(WHIRL_T / WHIRL_DT))
-        case = plan.case(CASE) if plan.has_case(CASE) else None
-        return [Cell(CASE, s.name, dt=WHIRL_DT, steps=steps, frames=401, study=self.name)
-                for s in plan.representatives(CASE) if s.within_budget(case, steps)]
+        case = plan.case(CASE)
+        tol = {"rtol": WHIRL_TOL, "atol": WHIRL_TOL}
+        return [Cell(CASE, s.name, dt=WHIRL_DT, steps=steps, frames=WHIRL_FRAMES, study=self.name,
+                     **(tol if s.adaptive else {}))
+                for s in plan.representatives(CASE)
+                if s.within_budget(case, steps, adaptive=s.adaptive)]
+
+    def searches(self, plan: Plan):
+        """The scene ladder of each implicit symplectic variational scheme: its
+        coarsest-step cell first, and the rest of the ladder where that run is ok (a
+        scheme the step does not suit fails once, not six times)."""
+        if plan.quick or not plan.has_case(CASE):
+            return []
+
+        def cell(s, n, dt):  # the whirl's frames: the two steps at n nodes share a loop
+            return Cell(CASE, s.name, nodes=n, dt=dt, steps=int(round(WHIRL_T / dt)),
+                        frames=WHIRL_FRAMES, study=self.name)
+
+        def search(s, rungs):
+            (row,) = yield [cell(s, *rungs[0])]
+            if row.get("status") == "ok" and len(rungs) > 1:
+                yield [cell(s, *r) for r in rungs[1:]]
+
+        out = []
+        for s in plan.supporting(CASE, where=lambda s: s.family == "variational"
+                                 and s.symplectic and s.implicit):
+            rungs = [(n, dt) for n, dt in WHIRL_LADDER
+                     if s.within_budget(plan.case(CASE, n), int(round(WHIRL_T / dt)))]
+            if rungs:
+                out.append(search(s, rungs))
+        return out
 
     def blocks(self, rows, store):
         from vibench import _plotting as plots
+        from vibench._animation import whirl_gif
+        from vibench._runner import make_case
 
         blocks: list = [Table(rp.present(rows, WHIRL_COLUMNS))]
+        # the pictures: every family at the case's own nodes and dt (the other runs are
+        # the scene study's ladder)
+        nodes = make_case(CASE, None, {}).nodes
+        rows = rows[(rp.floats(rows, "nodes") == nodes) & (rp.floats(rows, "dt") == WHIRL_DT)]
         u, u_c = rp.floats(rows, "case_u").dropna(), rp.floats(rows, "case_u_critical").dropna()
         if len(u) and len(u_c):
             blocks.append(Para(
@@ -75,13 +123,24 @@ class Whirl(AbstractStudy):
                 f"{rp.fmt_value(u_c.iloc[0])} of the model's own linearization about its "
                 "hanging equilibrium. `case_tip_amplitude`: the largest distance of the tip "
                 "from the hanging axis; the cost is `wall_time_s` (compile excluded) for the "
-                "whole run. Each family's representative runs (the study compares families)."))
+                "whole run. Each family's representative runs (the study compares families); "
+                f"the pictures are at the case's {nodes} nodes. The implicit symplectic "
+                "schemes also run the `scene` study's ladder (nodes, dt): "
+                + ", ".join(f"({n}, {dt:g})" for n, dt in WHIRL_LADDER) + "."))
         hist = rp.history_frame(store, rows)
-        blocks.append(Image(f"{CASE}-whirl", f"{CASE}: the motion in space",
-                            plots.whirl_chart(hist, f"{CASE}: growth to the limit cycle")))
+        n, horizon = rp.unique_text(rows, "nodes"), rp.unique_text(rows, "t_final")
+        where = CASE + (f", {n} nodes" if n else "") + (f", t = {horizon}" if horizon else "")
+        if rp.has_values(hist, "case_r0_x"):  # no centreline stored: no chart of nothing
+            blocks.append(Image(f"{CASE}-whirl", f"{CASE}: the motion in space",
+                                plots.whirl_chart(hist, f"{where}: growth to the limit cycle")))
+        blocks.append(rp.Animation(
+            f"{CASE}-whirl-motion",
+            f"{CASE}: the centreline over time, each family's representative side by side "
+            "(the floor shows its shadow; the thin line, the tip's recent path)",
+            lambda path: whirl_gif(hist, path, CASE)))
         if rp.has_values(hist, "energy_balance_error"):
             blocks.append(Image(f"{CASE}-whirl-energy-balance", f"{CASE}: energy balance",
-                                plots.energy_history(hist, f"{CASE}: energy balance",
+                                plots.energy_history(hist, f"{where}: energy balance",
                                                      column="energy_balance_error")))
         return blocks + rp.failure_blocks(rows)
 
@@ -122,9 +181,11 @@ class Section(AbstractStudy):
                  "baselines hold it at acceleration level only, so their residual drifts."),
             Table(rp.present(rows, SECTION_COLUMNS))]
         hist = rp.history_frame(store, rows)
+        n, horizon = rp.unique_text(rows, "nodes"), rp.unique_text(rows, "t_final")
+        where = CASE + (f", {n} nodes" if n else "") + (f", t = {horizon}" if horizon else "")
         if rp.has_values(hist, "volume_error"):
             blocks.append(Image(f"{CASE}-section-volume", f"{CASE}: volume error over time",
-                                plots.volume_history(hist, f"{CASE}: volume (changing section)")))
+                                plots.volume_history(hist, f"{where}: volume (changing section)")))
         return blocks + rp.failure_blocks(rows)
 
 
