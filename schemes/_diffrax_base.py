@@ -7,6 +7,9 @@ omega) / 2``), so nothing the baseline does not conserve by itself is
 projected back: the constraint residual and the quaternions' norm drift.  Fixed
 steps by default; adaptive (PID controller) when ``rtol``/``atol`` are given.
 ``throw=False``: a solver failure is data (``sol.result``), not an exception.
+A run that diverges stops there (a terminating event: a state that is not finite
+or has grown past ``BLOWUP`` times its initial size) instead of stepping its
+overflowed state to the horizon or to the step cap; it is an ``unstable`` row.
 The step-size controller is wrapped (``_Tracking``) so that the extremes over
 every accepted step are accumulated inside diffrax's loop, in its state.
 """
@@ -26,6 +29,11 @@ from vibench import Trajectory
 from vibench._compiled import compiled, timed
 from vibench._interfaces import AbstractCase, AbstractScheme
 from vibench._loops import extremes_init, extremes_out, extremes_update, step_measures
+from vibench._runner import BLOWUP
+
+#: diffrax's code for a solve its event terminated (the run diverged)
+_EVENT = next(i for i, m in enumerate(diffrax.RESULTS._index_to_message)
+              if "because an event occurred" in m)
 
 MAX_STEPS = 2**31 - 1  # unbounded: ForwardMode runs a plain while_loop
 
@@ -78,10 +86,17 @@ class DiffraxScheme(AbstractScheme):
                           if adaptive else _Tracking(inner=inner, measure=at, fold=fold))
             t1 = dt * steps.astype(dt.dtype)
             ts = jnp.linspace(0.0, t1, frames)
+            limit = BLOWUP * jnp.maximum(1.0, jnp.max(jnp.abs(q0)))
+
+            def diverged(t, y, args, **kwargs):
+                q, v, _ = y
+                finite = jnp.all(jnp.isfinite(q)) & jnp.all(jnp.isfinite(v))
+                return ~finite | (jnp.max(jnp.abs(q)) > limit)
+
             sol = diffrax.diffeqsolve(
                 term, solver, t0=0.0, t1=t1, dt0=dt, y0=(q0, v0, jnp.zeros(())), args=prm,
                 saveat=diffrax.SaveAt(ts=ts, controller_state=True),
-                stepsize_controller=controller,
+                stepsize_controller=controller, event=diffrax.Event(diverged),
                 max_steps=cap, adjoint=diffrax.ForwardMode(), throw=False,
             )
             qs, vs, ws = sol.ys
@@ -99,16 +114,22 @@ class DiffraxScheme(AbstractScheme):
         key = (type(self).__name__, model.static_key(), frames, adaptive, cap)
         exe, compile_s = compiled(key, lambda: run, args)
         (ts, qs, ps, ws, result, nsteps, nrej, extremes), wall = timed(exe, args, repeats)
-        qs, ps = np.asarray(qs), np.asarray(ps)
+        qs, ps = np.array(qs), np.array(ps)
         status, reason, failed = "ok", None, None
         finite = np.all(np.isfinite(qs), axis=1) & np.all(np.isfinite(ps), axis=1)
-        if int(result) != 0:
+        if int(result) == _EVENT:  # diverged: the frames after it are not filled in
+            first = int(np.argmin(finite)) if not finite.all() else len(finite) - 1
+            qs[first:], ps[first:] = np.nan, np.nan
+            finite[first:] = False
+            failed = int(round(first * steps / (frames - 1)))
+            status, reason = "unstable", (f"state not finite or past {BLOWUP:g} x its initial "
+                                          f"size by step {failed} (frame {first})")
+        elif int(result) != 0:
             status, reason = "failed", f"diffrax: {_result_message(int(result))}"
-        if not finite.all():
+        if not finite.all() and status == "ok":
             first = int(np.argmin(finite))
             failed = int(round(first * steps / (frames - 1)))
-            if status == "ok":
-                status, reason = "unstable", f"state not finite by step {failed} (frame {first})"
+            status, reason = "unstable", f"state not finite by step {failed} (frame {first})"
         nsteps = int(nsteps)
         return Trajectory(
             t=np.asarray(ts), q=qs, p=ps, status=status, reason=reason, failed_step=failed,
