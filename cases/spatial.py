@@ -202,14 +202,13 @@ class _Hose(AbstractCase):
                 for i, c in enumerate("xyz")}
 
     def evaluate(self, traj: Trajectory):
-        from vibench._stability import NotExactInFlow
+        """What the run shows: the flow speed, how far it left the plane, the tip's reach.
 
-        try:
-            st = self.stability()
-        except NotExactInFlow:  # a narrowing section: the flow moves the equilibrium
-            st = {"u_critical": None, "kind": None, "growth_rate": None}
-        out = {"case_u": self.params["u"], "case_u_critical": st["u_critical"],
-               "case_kind": st["kind"], "case_growth_rate_theory": st["growth_rate"]}
+        The model's linear theory (its critical speed at these nodes and parameters) is
+        a cell of its own (``task = stability``, ``vibench stability``): an SE(3)
+        linearization costs 6 to 35 s per node count, more than most runs it would be
+        attached to."""
+        out = {"case_u": self.params["u"]}
         if traj.status == "ok":
             quat = traj.q[:, : 7 * self.model.moving].reshape(len(traj.t), -1, 7)
             out["case_out_of_plane"] = float(max(np.max(np.abs(quat[:, :, 6])),

@@ -365,7 +365,7 @@ def test_the_full_grid_adds_the_baselines_to_the_horizons(monkeypatch):
     plan = make_plan()
     symplectic = {s.name for s in plan.schemes.values() if s.symplectic}
     assert {c.scheme for c in first["default"]} <= symplectic
-    assert {c.case for c in first["default"]} == {"supported-pipe", "fluid-ring"}
+    assert {c.case for c in first["default"]} == {"supported-pipe"}  # the ring: full grid
     assert {c.case for c in first["full"]} == {"supported-pipe", "fluid-ring",
                                                 "cantilever-flutter"}
     assert {c.scheme for c in first["full"]} - symplectic  # the baselines

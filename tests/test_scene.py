@@ -165,3 +165,15 @@ def test_whirl_reference_is_the_richardson_limit():
     # decided: within even if the reference were off by its whole error estimate
     assert fine["decided"] == (abs(fine["frequency_error"])
                                + ref["frequency_error"] / ref["frequency"] <= scene.TOL)
+
+
+def test_summary_names_the_cheapest_and_what_the_other_family_costs():
+    runs = [("spacetime-vi-midpoint", 32, 4e-3, 0.4, True),
+            ("spacetime-vi", 16, 1e-4, 6.8, False),
+            ("diffrax-tsit5", 16, 1e-4, 32.0, False)]
+    text = scene._family_text("the hose", runs)
+    assert "the cheapest is `spacetime-vi-midpoint` at 32 nodes" in text
+    assert "more than 80 times as much (none got within" in text
+    runs[2] = ("diffrax-tsit5", 32, 1e-4, 8.0, True)
+    assert "costs 20 times as much" in scene._family_text("the hose", runs)
+    assert "no run got within" in scene._family_text("the hose", [runs[1]])

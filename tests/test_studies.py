@@ -298,9 +298,10 @@ def test_report_all_failed_tube_studies(tmp_path):
     _add(store, pd.DataFrame({"t": [0.0]}), study="long", case="collapsible-tube",
          scheme="spacetime-vi", nodes=8, dt=0.1, steps=10, status="failed")
     written = write_report(tmp_path)
-    assert {"figures/cantilever-flutter-flutter-speed.png",
-            "figures/cantilever-flutter-dt-limit.png"} <= set(written)
-    assert "figures/collapsible-tube-volume.png" not in written  # nothing to draw: no figure
+    assert "figures/cantilever-flutter-dt-limit.png" in written
+    # nothing to draw, no figure: no scheme has an apparent speed, no volume history
+    assert "figures/cantilever-flutter-flutter-speed.png" not in written
+    assert "figures/collapsible-tube-volume.png" not in written
     md = written["report.md"].read_text(encoding="utf-8")
     assert "u=4.5: failed; u=5.05: failed; u=5.5: failed" in md
 
@@ -505,15 +506,20 @@ def _spatial_store(path):
         hist["energy_balance_error"] = 1e-6 * hist["t"]
         _add(store, hist, study="whirl", case="garden-hose-3d", scheme=scheme, nodes=16,
              dt=1e-4, steps=40000, status="ok", wall_time_s=8.0, case_u=7.581,
-             case_u_critical=6.3178, case_tip_amplitude=0.35, energy_balance_error=1e-6)
+             case_tip_amplitude=0.35, energy_balance_error=1e-6)
         _add(store, pd.DataFrame({"t": t, "volume_error": 1e-15 + drift * t}), study="section",
              case="garden-hose-3d", scheme=scheme, nodes=16, dt=1e-4, steps=5000,
              status="ok", volume_error=1e-15 + drift, params='{"nu": 0.3}')
+    # the linear theory: rows of their own (task stability), not fields of the runs
+    _add(store, study="whirl", case="garden-hose-3d", scheme=None, nodes=16, task="stability",
+         status="ok", case_u_critical=6.3178, case_kind="flutter")
     _add(store, study="in-plane", case="garden-hose-3d", scheme="spacetime-vi", nodes=16,
-         dt=1e-5, steps=2000, status="ok", case_u_critical=5.6054406, case_kind="flutter",
-         case_out_of_plane=0.0)
+         dt=1e-5, steps=2000, status="ok", case_out_of_plane=0.0)
     _add(store, study="in-plane", case="cantilever-flutter", scheme="spacetime-vi", nodes=16,
-         dt=1e-5, steps=2000, status="ok", case_u_critical=5.6054406, case_kind="flutter")
+         dt=1e-5, steps=2000, status="ok")
+    for case in ("garden-hose-3d", "cantilever-flutter"):
+        _add(store, study="in-plane", case=case, scheme=None, nodes=16, task="stability",
+             status="ok", case_u_critical=5.6054406, case_kind="flutter")
     return store
 
 

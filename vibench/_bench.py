@@ -6,8 +6,9 @@ code, groups the rest into batches that share compiled executables (same
 task, case, scheme and nodes: a dt ladder is one batch, compiled once), and
 runs them on an executor (``vibench._executors``), searches first and the
 costliest batches next.  Studies marked ``timing`` run after all others, one
-batch at a time, with the machine to themselves (on the quick grid, a smoke test
-whose timings mean nothing, beside the others); their references are solved,
+batch per worker (one per core: the workers are single-threaded), beside other
+timed batches only (on the quick grid, a smoke test whose timings mean nothing,
+beside the others); their references are solved,
 and their executables (those of their cells and of their searches' first
 rounds) compiled into the persistent cache by one-step ``warm`` runs whose rows
 are dropped, beside the other cells, so that a timed batch loads its
@@ -347,7 +348,8 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
                        + warm, searches[False], executor.width)
             phases["parallel_s"] = time.perf_counter() - t
             t = time.perf_counter()
-            engine.run([c for c in todo if c.study in timing], searches[True], 1)
+            # one timed batch per worker (one per core): beside another timed run only
+            engine.run([c for c in todo if c.study in timing], searches[True], executor.width)
             phases["timing_s"] = time.perf_counter() - t
         completed = True
     finally:

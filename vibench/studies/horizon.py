@@ -13,9 +13,10 @@ is not ok.  Each run saves as many frames as the ``long`` (tubes) and
 executables.
 
 The question is the symplectic schemes' (is their energy error bounded or
-does it drift?), so the default grid runs them.  The full grid (``vibench
-bench --full``) adds the Runge-Kutta baselines, which cost about 0.5 ms per
-step on the planar tubes and 1.7 ms on the ring (0.05 to 0.25 ms for a
+does it drift?), so the default grid runs them, on the supported pipe.  The full
+grid (``vibench bench --full``) adds the fluid ring (SE(3): about 70 s of the
+default grid's 15 minutes in compiles and runs), the Runge-Kutta baselines,
+which cost about 0.5 ms per step on the planar tubes and 1.7 ms on the ring (0.05 to 0.25 ms for a
 variational step), 1 to 5 minutes a run over these horizons, and the
 cantilever below flutter (``TUBE``, 0.8 u_cf, open: energy balance), whose
 slowest period (1.45 s at 12 nodes) makes its horizon 145 s, 580 000 steps at
@@ -104,7 +105,7 @@ def setups(plan: Plan) -> list[tuple[str, tuple, int]]:
     if plan.full and plan.has_case("cantilever-flutter"):
         u = round(CANTILEVER_FACTOR * flutter_speed(NODES), 6)
         out.append(("cantilever-flutter", TUBE + (("amplitude", 0.05), ("u", u))))
-    if plan.has_case(RING):
+    if plan.full and plan.has_case(RING):  # SE(3): about 70 s of compiles and runs
         out.append((RING, ()))
     setups = []
     for case, params in out:

@@ -28,8 +28,6 @@ from vibench.conformance import CHECK_FRAMES, smoke_setup
 CASE = "garden-hose-3d"
 #: past the growth to the limit cycle (t ~ 2) by about ten of its periods
 WHIRL_T, WHIRL_DT = 3.0, 1e-4
-#: the tolerances of an adaptive representative (rtol = atol)
-WHIRL_TOL = 1e-6
 WHIRL_FRAMES = 401
 #: the ``scene`` study's ladder on the whirl, (nodes, dt), for the implicit symplectic
 #: variational schemes (the ones that step past the explicit limit, 2e-4 here): the
@@ -39,10 +37,9 @@ WHIRL_FRAMES = 401
 #: 1e-4) has a shear-rotation mode (omega ~ 1e4) that flutters from u = 6.01, below the
 #: case's u = 7.58 (the bending flutter's u_cf is 6.32-6.33 from 16 to 48 nodes)
 WHIRL_LADDER = ((24, 4e-3), (32, 4e-3), (48, 4e-3), (24, 1e-3), (32, 1e-3), (48, 1e-3))
-WHIRL_COLUMNS = ["scheme", "nodes", "dt", "rtol", "steps", "num_steps", "status",
+WHIRL_COLUMNS = ["scheme", "nodes", "dt", "steps", "status",
                  "wall_time_s", "compile_time_s", "newton_iterations", "energy_balance_error",
-                 "volume_error", "rotation_drift",
-                 "case_u", "case_u_critical", "case_tip_amplitude"]
+                 "volume_error", "rotation_drift", "case_u", "case_tip_amplitude"]
 SECTION = (("nu", 0.3), ("chi", 0.5), ("EA", 1e3), ("GA", 1e3), ("rhoI", 1e-3),
            ("beta", 0.5), ("u", 2.0), ("amplitude", 0.05))
 SECTION_NODES, SECTION_DT, SECTION_STEPS = 8, 1e-4, 5000
@@ -68,17 +65,17 @@ class Whirl(AbstractStudy):
     histories: ClassVar[bool] = True
 
     def cells(self, plan: Plan) -> list[Cell]:
-        """Each family's representative at the case's nodes: a fixed-step scheme at
-        ``WHIRL_DT``, an adaptive one at ``WHIRL_TOL`` (as a user runs it)."""
+        """Each family's representative at the case's nodes and ``WHIRL_DT`` (an adaptive
+        Runge-Kutta pair at rtol 1e-6 took 45 000 steps where 30 000 fixed ones hold it:
+        the step is set by stability, the shear-rotation mode), and the model's linear
+        theory there."""
         if plan.quick or not plan.has_case(CASE):
             return []  # minutes per Runge-Kutta run: the quick grid leaves it out
         steps = int(round(WHIRL_T / WHIRL_DT))
         case = plan.case(CASE)
-        tol = {"rtol": WHIRL_TOL, "atol": WHIRL_TOL}
-        return [Cell(CASE, s.name, dt=WHIRL_DT, steps=steps, frames=WHIRL_FRAMES, study=self.name,
-                     **(tol if s.adaptive else {}))
-                for s in plan.representatives(CASE)
-                if s.within_budget(case, steps, adaptive=s.adaptive)]
+        return [Cell(CASE, None, task="stability", study=self.name)] + [
+            Cell(CASE, s.name, dt=WHIRL_DT, steps=steps, frames=WHIRL_FRAMES, study=self.name)
+            for s in plan.representatives(CASE) if s.within_budget(case, steps)]
 
     def searches(self, plan: Plan):
         """The scene ladder of each implicit symplectic variational scheme: its
@@ -110,12 +107,14 @@ class Whirl(AbstractStudy):
         from vibench._animation import whirl_gif
         from vibench._runner import make_case
 
+        linear = rows[rows["scheme"].isna()] if "scheme" in rows.columns else rows.iloc[:0]
+        rows = rows[rows["scheme"].notna()] if "scheme" in rows.columns else rows
         blocks: list = [Table(rp.present(rows, WHIRL_COLUMNS))]
         # the pictures: every family at the case's own nodes and dt (the other runs are
         # the scene study's ladder)
         nodes = make_case(CASE, None, {}).nodes
         rows = rows[(rp.floats(rows, "nodes") == nodes) & (rp.floats(rows, "dt") == WHIRL_DT)]
-        u, u_c = rp.floats(rows, "case_u").dropna(), rp.floats(rows, "case_u_critical").dropna()
+        u, u_c = rp.floats(rows, "case_u").dropna(), rp.floats(linear, "case_u_critical").dropna()
         if len(u) and len(u_c):
             blocks.append(Para(
                 f"Flow speed u = {rp.fmt_value(u.iloc[0])}, "
@@ -210,6 +209,9 @@ class InPlane(AbstractStudy):
             out += [Cell(case, s.name, nodes=IN_PLANE_NODES, dt=IN_PLANE_DT,
                          steps=IN_PLANE_STEPS, params=params, study=self.name)
                     for s in found[:1]]
+            # each model's linear theory at the same nodes and parameters
+            out.append(Cell(case, None, nodes=IN_PLANE_NODES, params=params, task="stability",
+                            study=self.name))
         return out
 
     def blocks(self, rows, store):
@@ -220,8 +222,9 @@ class InPlane(AbstractStudy):
                  "linearization, and the largest out-of-plane coordinate (z and the "
                  "quaternions' out-of-plane parts) the 3-D run reached from in-plane data."),
             Table(rp.present(rows, IN_PLANE_COLUMNS))]
+        linear = rows[rows["scheme"].isna()] if "scheme" in rows.columns else rows.iloc[:0]
         u_c = {str(c): rp.floats(g, "case_u_critical").dropna()
-               for c, g in rows.groupby(rows["case"].astype(str))}
+               for c, g in linear.groupby(linear["case"].astype(str))}
         planar, spatial = u_c.get("cantilever-flutter"), u_c.get(CASE)
         if planar is not None and spatial is not None and len(planar) and len(spatial):
             rel = spatial.iloc[0] / planar.iloc[0] - 1.0

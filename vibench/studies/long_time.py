@@ -1,8 +1,10 @@
 """Study ``long-time``: energy and configuration error against wall time over long runs.
 
-A timing study (one cell at a time, the machine to itself).  The stiff free rod
-(EA/EI = GA/EI = 1e4, unstretched start) over 100 periods of its lowest
-free-free bending mode, and the cantilever below flutter (0.8 u_cf, ``TUBE``
+A timing study (after every other cell, one per core, beside other timing cells
+only).  The stiff free rod
+(EA/EI = GA/EI = 1e4, unstretched start) at 64 nodes over 10 periods of its
+lowest free-free bending mode (and at 16 nodes over 100 periods on the full
+grid, ``vibench bench --full``), and the cantilever below flutter (0.8 u_cf, ``TUBE``
 setup) over three periods of its slow mode, each run against a Dopri8
 reference.  Every scheme that runs a case enters: the fixed-step ones over the
 ladder ``STIFF_DTS`` or ``CANTILEVER_DTS`` (rungs past a scheme's stability
@@ -259,9 +261,12 @@ class LongTime(AbstractStudy):
         if plan.quick:  # the rod only, one rung each, at the conformance suite's nodes
             return [("free-rod-2d", quick_rod()[0], STIFF, STIFF_T / 100, STIFF_DTS[2:3],
                      TOLERANCES[2:3])]
-        # tolerances from loose to tight: the first rung of the search is its cheapest
-        out = [("free-rod-2d", STIFF_NODES, STIFF, STIFF_T, STIFF_DTS, TOLERANCES),
-               ("free-rod-2d", STIFF64_NODES, STIFF, STIFF64_T, STIFF64_DTS, TOLERANCES)]
+        # tolerances from loose to tight: the first rung of the search is its cheapest; the
+        # 16-node rod over 100 periods (about 90 s of the bench's 15 minutes, its reference
+        # and compiles included) on the full grid
+        out = [("free-rod-2d", STIFF64_NODES, STIFF, STIFF64_T, STIFF64_DTS, TOLERANCES)]
+        if plan.full:
+            out.insert(0, ("free-rod-2d", STIFF_NODES, STIFF, STIFF_T, STIFF_DTS, TOLERANCES))
         if plan.has_case("cantilever-flutter"):
             u = round(CANTILEVER_FACTOR * flutter_speed(TUBE_NODES), 6)
             out.append(("cantilever-flutter", TUBE_NODES, TUBE + (("amplitude", 0.05), ("u", u)),

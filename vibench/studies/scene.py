@@ -212,6 +212,16 @@ def onset_search(plan: Plan, study: str) -> Search:
             return
 
 
+def family_of(scheme: str) -> str:
+    """A scheme's declared family (its name where it is not registered here)."""
+    from vibench import _registry
+
+    try:
+        return str(_registry.get("scheme", scheme).family)
+    except Exception:
+        return scheme
+
+
 def apparent(rows: pd.DataFrame) -> pd.DataFrame:
     """Per (scheme, nodes, dt) of the onset's time runs: the apparent u_cf and the cost per
     simulated second (the median over the search's runs)."""
@@ -448,6 +458,31 @@ class Scene(AbstractStudy):
         tries = (rows["case"] == ONSET_CASE) & rows["scheme"].notna()
         return blocks + rp.failure_blocks(rows[~tries])
 
+    def summary(self, rows, store):
+        """Per scene, the cheapest run within 1% and what the cheapest run of each other
+        family costs against it (a lower bound where no run of that family got there)."""
+        parts = []
+        ref = reference_of(_first(rows, task="extrapolate"))
+        if ref is not None:
+            app = apparent(rows)
+            app = app[app["u_app"].notna() & ((app["u_app"] / ref[0] - 1).abs() <= TOL)
+                      & app["cost_per_time_s"].notna()]
+            if len(app):
+                parts.append(_family_text(
+                    "the flutter onset (u_cf within 1%)",
+                    [(r["scheme"], r["nodes"], r["dt"], r["cost_per_time_s"], True)
+                     for _, r in app.iterrows()]))
+        table, _ = whirl_table(_study_rows(store, "whirl"), store)
+        if len(table):
+            parts.append(_family_text(
+                "the whirling hose (amplitude, frequency and orbit within 1%)",
+                [(r["scheme"], r["nodes"], r["dt"], r["cost_per_time_s"], bool(r["within"]))
+                 for _, r in table.iterrows()]))
+        if not parts:
+            return []
+        return [Para("What a scene needs (study `scene`, cost: wall time per simulated "
+                     "second): " + "; ".join(parts) + ".")]
+
     def _onset(self, rows, ref, choice) -> list:
         u_ref, u_err = ref
         lin = rows[rows.get("task") == "stability"] if "task" in rows.columns else rows.iloc[:0]
@@ -494,6 +529,29 @@ class Scene(AbstractStudy):
                                "note": ""})
                 blocks += _spatial_blocks(rows, best, u_ref, choice)
         return blocks
+
+
+def _family_text(scene_name: str, runs: list[tuple]) -> str:
+    """``runs``: (scheme, nodes, dt, cost per simulated second, within)."""
+    ok = [r for r in runs if r[4]]
+    if not ok:
+        return f"for {scene_name} no run got within the tolerance"
+    best = min(ok, key=lambda r: r[3])
+    text = (f"for {scene_name} the cheapest is `{best[0]}` at {best[1]} nodes and dt = "
+            f"{best[2]:g}, {rp.fmt_value(best[3])} s")
+    mine = family_of(best[0])
+    others = []
+    for fam in sorted({family_of(r[0]) for r in runs} - {mine}):
+        theirs = [r for r in runs if family_of(r[0]) == fam]
+        within = [r for r in theirs if r[4]]
+        pick = min(within or theirs, key=lambda r: r[3])
+        ratio = pick[3] / best[3]
+        others.append(f"the cheapest {fam} run (`{pick[0]}`, {pick[1]} nodes, dt = "
+                      f"{pick[2]:g}) costs "
+                      + (f"{ratio:.2g} times as much" if within else
+                         f"more than {ratio:.2g} times as much (none got within; its cheapest "
+                         "run, short of the nodes the scene needs, is a lower bound)"))
+    return text + ("; " + ", ".join(others) if others else "")
 
 
 def _spatial_blocks(rows, best, u_ref, choice) -> list:
