@@ -24,8 +24,6 @@ WORKERS = ["-n", "2", "--dist", "loadgroup"]
 #: one BLAS thread per worker: two workers on two cores, each with a thread pool the
 #: size of the machine, spend a third of the linear theory's eigenvalue scans waiting
 ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-#: and XLA's own intra-op thread pool off: the bench's timed cells run one per core
-ONE_XLA_THREAD = {"XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false"}
 #: the quick grid's committed store: CI's regression gate on conservation and accuracy
 BASELINE = os.path.join("reports", "baseline")
 
@@ -89,9 +87,7 @@ def bench(session):
     args = [a for a in session.posargs if a != "--compare"]
     # the peer code (pyelastica) is an optional plug-in: installed for the bench only
     install(session, "-e", ".[test,peer]")
-    # one thread per worker (XLA's and BLAS's pools): two workers on two cores, the timing
-    # studies' cells one per core
-    session.run("vibench", "bench", "--jobs", "2", *args, env=ENV | ONE_THREAD | ONE_XLA_THREAD)
+    session.run("vibench", "bench", "--jobs", "2", *args, env=ENV)
     speed = ["pytest", "tests/benchmarks", "-m", "speed", "-p", "no:cacheprovider",
              "--benchmark-storage=file://reports/benchmarks", "--benchmark-autosave",
              "--benchmark-json=reports/benchmarks/latest.json", "--benchmark-columns=min,mean,max"]

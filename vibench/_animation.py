@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 #: frames of the GIF, evenly spaced in time over the run, and its frame rate
-FRAMES, FPS = 90, 12
+FRAMES, FPS = 60, 10
 #: the tip's trail, in time units
 TRAIL = 0.3
 #: pixels: width per panel, and height

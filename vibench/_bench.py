@@ -6,9 +6,11 @@ code, groups the rest into batches that share compiled executables (same
 task, case, scheme and nodes: a dt ladder is one batch, compiled once), and
 runs them on an executor (``vibench._executors``), searches first and the
 costliest batches next.  Studies marked ``timing`` run after all others, one
-batch per worker (one per core: the workers are single-threaded), beside other
-timed batches only (on the quick grid, a smoke test whose timings mean nothing,
-beside the others); their references are solved,
+batch at a time, with the machine to themselves (on the quick grid, a smoke test
+whose timings mean nothing, beside the others).  Run two at a time, one per core,
+the long-time study's times came out 11% slower in the median and up to 1.9x on
+the 64-node rod, unevenly across schemes (two serial runs differ by 0.5x to 1.4x,
+median 0.98).  Their references are solved,
 and their executables (those of their cells and of their searches' first
 rounds) compiled into the persistent cache by one-step ``warm`` runs whose rows
 are dropped, beside the other cells, so that a timed batch loads its
@@ -348,8 +350,7 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
                        + warm, searches[False], executor.width)
             phases["parallel_s"] = time.perf_counter() - t
             t = time.perf_counter()
-            # one timed batch per worker (one per core): beside another timed run only
-            engine.run([c for c in todo if c.study in timing], searches[True], executor.width)
+            engine.run([c for c in todo if c.study in timing], searches[True], 1)
             phases["timing_s"] = time.perf_counter() - t
         completed = True
     finally:

@@ -212,9 +212,8 @@ def rows_of(table: pd.DataFrame, study: str) -> pd.DataFrame:
 TIMING_NOTE = (
     "Wall time (`wall_time_s`): the run without compilation, the minimum over `repeats` "
     "runs; compile time (`compile_time_s`: tracing and XLA compilation of the first call, "
-    "or its load from the persistent cache) is kept apart. Studies marked *timing* ran after "
-    "every other cell, one timed batch per single-threaded worker (one per core), their "
-    "executables compiled ahead into "
+    "or its load from the persistent cache) is kept apart. Studies marked *timing* ran with "
+    "the machine to themselves, one cell at a time, their executables compiled ahead into "
     "the persistent cache beside the other cells (so their compile time is mostly a cache "
     "load; the compiling ahead is the provenance's `warm_compile_s`); the others may have "
     "run beside one another on the bench's workers, so compare their times within a study "
@@ -310,8 +309,8 @@ def report_blocks(store: ResultStore) -> list:
             blocks.append(Para("A timing study, run on the quick grid beside the other cells: "
                                "its times are a smoke test, not a measurement."))
         elif study.timing:
-            blocks.append(Para("A timing study: its cells ran after every other cell, one per "
-                               "core on single-threaded workers, beside other timing cells only."))
+            blocks.append(Para("A timing study: its cells ran one at a time, with the machine "
+                               "to themselves."))
         blocks += study.blocks(rows, store)
     for name in others:
         blocks += [Heading(f"Study `{name}`"), *plain_blocks(rows_of(table, name))]

@@ -12,7 +12,8 @@
   diverges by t ~ 0.15-0.4 under every scheme (measured): an instability of
   the narrowing section, not a numerical one.
 - ``in-plane``: the planar cantilever at the same nodes and parameters on the
-  planar model and on the SE(3) model: critical speeds and out-of-plane motion.
+  planar model and on the SE(3) model: critical speeds and out-of-plane motion
+  (on the full grid, ``vibench bench --full``).
 """
 
 from __future__ import annotations
@@ -199,7 +200,10 @@ class InPlane(AbstractStudy):
     order: ClassVar[int] = 72
 
     def cells(self, plan: Plan) -> list[Cell]:
-        if plan.quick:
+        # the full grid only (about 30 s of the default grid's 15 minutes): the test suite
+        # checks the same restriction (tests/test_spatial.py, and nox -s verify the 3-D
+        # model's boundary against the planar one's)
+        if plan.quick or not plan.full:
             return []
         planar = IN_PLANE + (("gravity", 0.0), ("motion", "planar"))
         out = []

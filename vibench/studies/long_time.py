@@ -1,7 +1,6 @@
 """Study ``long-time``: energy and configuration error against wall time over long runs.
 
-A timing study (after every other cell, one per core, beside other timing cells
-only).  The stiff free rod
+A timing study (one cell at a time, the machine to itself).  The stiff free rod
 (EA/EI = GA/EI = 1e4, unstretched start) at 64 nodes over 10 periods of its
 lowest free-free bending mode (and at 16 nodes over 100 periods on the full
 grid, ``vibench bench --full``), and the cantilever below flutter (0.8 u_cf, ``TUBE``

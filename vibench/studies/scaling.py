@@ -1,8 +1,7 @@
 """Study ``scaling``: wall time per step against the number of nodes (a timing study).
 
 The free rod at a step stable for every explicit scheme up to the largest node
-count, compile excluded, after every other cell, one per core (beside other timing
-cells only).  A
+count, compile excluded, one cell at a time with the machine to itself.  A
 scheme runs up to its declared node budget (the implicit baseline's dense
 Newton is O(n^3)) and step budget.
 """
