@@ -13,15 +13,15 @@ is not ok.  Each run saves as many frames as the ``long`` (tubes) and
 executables.
 
 The question is the symplectic schemes' (is their energy error bounded or
-does it drift?), so the default grid runs them, on the supported pipe.  The full
-grid (``vibench bench --full``) adds the fluid ring (SE(3): about 70 s of the
-default grid's 15 minutes in compiles and runs), the Runge-Kutta baselines,
-which cost about 0.5 ms per step on the planar tubes and 1.7 ms on the ring (0.05 to 0.25 ms for a
-variational step), 1 to 5 minutes a run over these horizons, and the
-cantilever below flutter (``TUBE``, 0.8 u_cf, open: energy balance), whose
-slowest period (1.45 s at 12 nodes) makes its horizon 145 s, 580 000 steps at
-the explicit schemes' step (about 60 s of the default grid's budget for its
-three symplectic runs).
+does it drift?), so the default grid runs the second-order ones, on the supported
+pipe.  The full grid (``vibench bench --full``) adds symplectic Euler, the fluid
+ring (SE(3): about 70 s of the default grid's 15 minutes in compiles and runs),
+the Runge-Kutta baselines, which cost about 0.5 ms per step on the planar tubes
+and 1.7 ms on the ring (0.05 to 0.25 ms for a variational step), 1 to 5 minutes
+a run over these horizons, and the cantilever below flutter (``TUBE``, 0.8 u_cf,
+open: energy balance), whose slowest period (1.45 s at 12 nodes) makes its
+horizon 145 s, 580 000 steps at the explicit schemes' step (about 60 s of the
+default grid's budget for its three symplectic runs).
 """
 
 from __future__ import annotations
@@ -207,8 +207,10 @@ class Horizon(AbstractStudy):
         for case, params, frames in setups(plan):
             inst = plan.case(case, NODES, params)
             t_final = PERIODS * _periods(plan, case, params)
-            for s in plan.supporting(case, NODES, params,
-                                     where=lambda s: plan.full or s.symplectic):
+            # the default grid: the second-order symplectic schemes (symplectic Euler, of
+            # order one, on the full grid with the baselines)
+            for s in plan.supporting(case, NODES, params, where=lambda s: plan.full or (
+                    s.symplectic and s.temporal_order >= 2)):
                 dts = [dt for dt in DTS if s.within_budget(inst, math.ceil(t_final / dt))]
                 if not dts:
                     continue

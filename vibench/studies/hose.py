@@ -37,7 +37,8 @@ WHIRL_FRAMES = 401
 #: dt 4e-3.  It stops at 48: at 64 nodes the model's regularization (EA = GA = 1e4, rhoI =
 #: 1e-4) has a shear-rotation mode (omega ~ 1e4) that flutters from u = 6.01, below the
 #: case's u = 7.58 (the bending flutter's u_cf is 6.32-6.33 from 16 to 48 nodes)
-WHIRL_LADDER = ((24, 4e-3), (32, 4e-3), (48, 4e-3), (24, 1e-3), (32, 1e-3), (48, 1e-3))
+WHIRL_LADDER = ((16, 4e-3), (24, 4e-3), (32, 4e-3), (48, 4e-3), (24, 1e-3), (32, 1e-3),
+                (48, 1e-3))
 WHIRL_COLUMNS = ["scheme", "nodes", "dt", "steps", "status",
                  "wall_time_s", "compile_time_s", "newton_iterations", "energy_balance_error",
                  "volume_error", "rotation_drift", "case_u", "case_tip_amplitude"]
@@ -66,17 +67,20 @@ class Whirl(AbstractStudy):
     histories: ClassVar[bool] = True
 
     def cells(self, plan: Plan) -> list[Cell]:
-        """Each family's representative at the case's nodes and ``WHIRL_DT`` (an adaptive
-        Runge-Kutta pair at rtol 1e-6 took 45 000 steps where 30 000 fixed ones hold it:
-        the step is set by stability, the shear-rotation mode), and the model's linear
-        theory there."""
+        """The Runge-Kutta representative at the case's nodes and ``WHIRL_DT`` (an adaptive
+        pair at rtol 1e-6 took 45 000 steps where 30 000 fixed ones hold it: the step is
+        set by stability, the shear-rotation mode), and the model's linear theory there.
+        The variational family's run at those nodes is the ladder's first rung (the
+        searches), at a step the schemes explicit in the strains do not take; the full
+        grid adds every family's representative at ``WHIRL_DT``."""
         if plan.quick or not plan.has_case(CASE):
             return []  # minutes per Runge-Kutta run: the quick grid leaves it out
         steps = int(round(WHIRL_T / WHIRL_DT))
         case = plan.case(CASE)
         return [Cell(CASE, None, task="stability", study=self.name)] + [
             Cell(CASE, s.name, dt=WHIRL_DT, steps=steps, frames=WHIRL_FRAMES, study=self.name)
-            for s in plan.representatives(CASE) if s.within_budget(case, steps)]
+            for s in plan.representatives(CASE) if s.within_budget(case, steps)
+            and (plan.full or s.family != "variational")]
 
     def searches(self, plan: Plan):
         """The scene ladder of each implicit symplectic variational scheme: its
@@ -111,10 +115,13 @@ class Whirl(AbstractStudy):
         linear = rows[rows["scheme"].isna()] if "scheme" in rows.columns else rows.iloc[:0]
         rows = rows[rows["scheme"].notna()] if "scheme" in rows.columns else rows
         blocks: list = [Table(rp.present(rows, WHIRL_COLUMNS))]
-        # the pictures: every family at the case's own nodes and dt (the other runs are
-        # the scene study's ladder)
+        # the pictures: every scheme that ran the case's own nodes, at its largest step
+        # (the other runs are the scene study's ladder)
         nodes = make_case(CASE, None, {}).nodes
-        rows = rows[(rp.floats(rows, "nodes") == nodes) & (rp.floats(rows, "dt") == WHIRL_DT)]
+        rows = rows[(rp.floats(rows, "nodes") == nodes) & rows["status"].astype(object).eq("ok")]
+        if len(rows):
+            step = rp.floats(rows, "dt")
+            rows = rows.loc[step.groupby(rows["scheme"].astype(str)).idxmax()]
         u, u_c = rp.floats(rows, "case_u").dropna(), rp.floats(linear, "case_u_critical").dropna()
         if len(u) and len(u_c):
             blocks.append(Para(
@@ -123,9 +130,12 @@ class Whirl(AbstractStudy):
                 f"{rp.fmt_value(u_c.iloc[0])} of the model's own linearization about its "
                 "hanging equilibrium. `case_tip_amplitude`: the largest distance of the tip "
                 "from the hanging axis; the cost is `wall_time_s` (compile excluded) for the "
-                "whole run. Each family's representative runs (the study compares families); "
-                f"the pictures are at the case's {nodes} nodes. The implicit symplectic "
-                "schemes also run the `scene` study's ladder (nodes, dt): "
+                "whole run. The Runge-Kutta representative runs at dt = "
+                f"{WHIRL_DT:g} (its stability limit is below 1.25e-4 here), the implicit "
+                f"symplectic schemes the `scene` study's ladder from {nodes} nodes and dt = "
+                "4e-3, a step the schemes explicit in the strains do not take (the pictures: "
+                f"each scheme at the case's {nodes} nodes, its largest step). The ladder "
+                "(nodes, dt): "
                 + ", ".join(f"({n}, {dt:g})" for n, dt in WHIRL_LADDER) + "."))
         hist = rp.history_frame(store, rows)
         n, horizon = rp.unique_text(rows, "nodes"), rp.unique_text(rows, "t_final")
@@ -160,7 +170,9 @@ class Section(AbstractStudy):
         # quick: the conformance suite's smoke nodes and frames (the tests' executables)
         nodes, steps, frames = ((smoke_setup(CASE)[0], 200, CHECK_FRAMES) if plan.quick
                                 else (SECTION_NODES, SECTION_STEPS, None))
-        if not plan.has_case(CASE):
+        # the quick grid (the regression gate) and the full grid: the default grid leaves
+        # it (about 30 s of SE(3) compiles) to them
+        if not plan.has_case(CASE) or not (plan.quick or plan.full):
             return []
         case = plan.case(CASE, nodes, SECTION)
         return [Cell(CASE, s.name, nodes=nodes, dt=SECTION_DT, steps=steps, params=SECTION,

@@ -186,8 +186,13 @@ def onset_search(plan: Plan, study: str) -> Search:
         return
     params, nodes = pick
     case = plan.case(ONSET_CASE, nodes, params)
+    from vibench.studies.flutter import MAX_ORDER
+
+    # the flutter study's rule: above MAX_ORDER a scheme's time error at these steps is
+    # far below the bracket (and it costs the most per step)
     ladders = {s.name: [dt for dt in DTS if s.within_budget(case, int(round(HORIZON / dt)))]
-               for s in plan.supporting(ONSET_CASE, nodes, params)}
+               for s in plan.supporting(ONSET_CASE, nodes, params,
+                                        where=lambda s: s.temporal_order <= MAX_ORDER)}
     runs: list[dict] = []
     yield from recording(together([_dt_ladder(name, dts, nodes, params, u_ref, study)
                                    for name, dts in ladders.items() if dts]), runs)
@@ -233,7 +238,8 @@ def apparent(rows: pd.DataFrame) -> pd.DataFrame:
     for nodes, g in runs.groupby(rp.floats(runs, "nodes")):
         app = flutter.apparent_critical_speed(g, SEARCH_TOL)
         for _, a in app.iterrows():
-            mine = g[(g["scheme"].astype(str) == a["scheme"]) & (rp.floats(g, "dt") == a["dt"])]
+            mine = g[(g["scheme"].astype(str) == a["scheme"]) & (rp.floats(g, "dt") == a["dt"])
+                     & g["status"].astype(object).eq("ok")]  # a diverged run stops early
             wall = rp.floats(mine, "wall_time_s") / rp.floats(mine, "t_final")
             out.append({"scheme": a["scheme"], "nodes": int(nodes), "dt": a["dt"],
                         "u_app": a["u_app"], "runs": a["runs"], "note": a["note"],

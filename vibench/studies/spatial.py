@@ -54,7 +54,11 @@ class Spatial(AbstractStudy):
             nodes = smoke_setup("free-rod-3d")[0]
             return [Cell("free-rod-3d", s.name, nodes=nodes, steps=200, frames=CHECK_FRAMES,
                          study=self.name) for s in claimants(plan, "free-rod-3d", nodes)]
-        return [Cell(case, s.name, study=self.name) for case in CASES
+        # the default grid: the ring (closed and free, it carries the momentum maps too);
+        # the free rod in space (about 25 s of SE(3) compiles) on the full grid, and in
+        # the test suite's conformance checks
+        cases = CASES if plan.full else tuple(c for c in CASES if c != "free-rod-3d")
+        return [Cell(case, s.name, study=self.name) for case in cases
                 for s in claimants(plan, case)]
 
     def blocks(self, rows, store):
