@@ -139,3 +139,11 @@ def test_figures_no_longer_drawn_are_removed(store):
     stale.write_bytes(b"x")
     write_report(store.out_dir)
     assert not stale.exists()
+
+
+def test_names_in_table_cells_render_as_code_in_html(tmp_path):
+    from vibench import _report as rp
+
+    page = rp.to_html([rp.Table(pd.DataFrame({"scheme": ["`spacetime-vi` <= 0.1 s"]}))],
+                      tmp_path)
+    assert "<code>spacetime-vi</code> &lt;= 0.1 s" in page and "`" not in page

@@ -400,8 +400,9 @@ def _html_block(b: Any, fig_dir: Path) -> str:
         if not len(b.frame):
             return "<p><em>(no rows)</em></p>"
         # wide tables scroll inside their box instead of widening the page
-        return ('<div class="table">'
-                + format_frame(b.frame).to_html(index=False, border=0, escape=True) + "</div>")
+        table = format_frame(b.frame).to_html(index=False, border=0, escape=True)
+        # `names` in cells, as in the text: code (the cells are escaped, so no tag is split)
+        return '<div class="table">' + re.sub(r"`([^`<>]+)`", r"<code>\1</code>", table) + "</div>"
     if isinstance(b, Image):
         data = base64.b64encode((fig_dir / f"{b.name}.png").read_bytes()).decode("ascii")
         alt = html.escape(b.caption)
