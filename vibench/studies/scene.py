@@ -14,10 +14,11 @@ simulated second (wall time, compile excluded).
   2e-4) and at the cases' own stiffness, gives the spatial error of each setup; the
   chosen nodes are the fewest whose linear theory is within half the tolerance
   there *and* at the next rung (a lucky crossing of a non-monotone ladder does
-  not count), soft setup first.  At those nodes each scheme runs the flutter
-  study's bracketing search (``vibench.studies.flutter.crossing``, to
-  ``SEARCH_TOL``) up a dt ladder until its apparent u_cf leaves the tolerance or a
-  run is not ok: its largest dt within the tolerance is its cheapest.  The 3-D
+  not count), soft setup first.  At those nodes each scheme of order at most
+  five (the flutter study's rule) runs the flutter study's bracketing search
+  (``vibench.studies.flutter.crossing``, to ``SEARCH_TOL``) down the dt ladder
+  ``DTS`` from its largest rung, and stops at the first dt whose runs are ok and
+  whose apparent u_cf is within the tolerance: its cheapest step.  The 3-D
   model (``garden-hose-3d`` without gravity, started in the plane) at the same
   nodes and parameters: its own linear theory's u_cf, and the cost per simulated
   second of the cheapest planar run's scheme and dt on it.
@@ -27,7 +28,8 @@ simulated second (wall time, compile excluded).
   zero crossings over that window) within ``TOL`` of their Richardson limits in
   nodes, and the tip's orbit over that window within ``TOL`` of the hose's length
   from the finest run's (the symmetric Hausdorff distance between the two
-  orbits: the path as a viewer sees it, not its timing).
+  orbits, resampled on the same instants: the path as a viewer sees it, not its
+  timing), the finest orbit's own error estimated by Richardson's rule.
 """
 
 from __future__ import annotations
@@ -313,11 +315,6 @@ def limit_cycle(t: np.ndarray, tip: np.ndarray, window: float = WINDOW) -> dict:
             "frequency": float(np.mean(freqs)) if freqs else math.nan}
 
 
-#: the orbits are resampled this many times more densely (cubic splines in time) before
-#: their distance is taken: the saved frames lie about 0.05 L apart along the orbit
-DENSER = 20
-
-
 def dense(t: np.ndarray, path: np.ndarray, start: float, stop: float,
           count: int) -> np.ndarray:
     """``path(t)`` at ``count`` instants evenly spaced over ``[start, stop]``, by a cubic
@@ -337,7 +334,9 @@ def orbit_distance(a: np.ndarray, b: np.ndarray) -> float:
     return float(max(directed_hausdorff(a, b)[0], directed_hausdorff(b, a)[0]))
 
 
-#: instants the orbits are compared on (over the window; every run ends at the same t)
+#: instants the orbits are compared on, by cubic splines in time (over the window; every
+#: run ends at the same t): 0.0015 L apart along the orbit, where the saved frames
+#: lie about 0.05 L apart
 ORBIT_SAMPLES = 4001
 
 
