@@ -143,7 +143,10 @@ def test_whirl_reference_is_the_richardson_limit():
     def freq(n):
         return 2.5 * (1 + 4.0 / (n - 1) ** 2)
 
-    ladder = [("a", n, 1e-3) for n in (9, 17, 33)] + [("a", 17, 4e-3), ("b", 9, 1e-4)]
+    # a coarser-step ladder with more node counts (9, 17, 33 and 5) does not displace
+    # the finer step's (9, 17, 33): the finest nodes, then the smaller dt
+    ladder = ([("a", n, 1e-3) for n in (9, 17, 33)] + [("a", n, 4e-3) for n in (5, 17, 33)]
+              + [("b", 9, 1e-4)])
     rows, store = _whirl_rows(ladder, amp, freq)
     table, ref = scene.whirl_table(rows, store)
     assert ref["scheme"] == "a" and ref["dt"] == 1e-3 and ref["nodes"] == [9, 17, 33]
@@ -154,12 +157,13 @@ def test_whirl_reference_is_the_richardson_limit():
     coarse = table[(table["nodes"] == 9) & (table["scheme"] == "a")].iloc[0]
     assert coarse["amplitude_error"] == pytest.approx(2.0 / 64, rel=1e-3)
     assert not coarse["within"]
-    fine = table[(table["nodes"] == 33)].iloc[0]
+    fine = table[(table["nodes"] == 33) & (table["dt"] == 1e-3)].iloc[0]
     assert fine["within"] and fine["orbit_error"] == 0.0  # the orbit's reference
     # between circles the Hausdorff distance is the difference of the radii, whatever
     # their phases (to the spacing of the resampled points, 1e-3 here); the reference's
     # own error is that of 17 nodes over (32/16)^2 - 1
     mid = table[(table["nodes"] == 17) & (table["dt"] == 1e-3)].iloc[0]
+    assert (table[table["nodes"] == 33]["orbit_error"] == 0.0).all()  # same path at 4e-3
     assert mid["orbit_error"] == pytest.approx(amp(17) - amp(33), rel=0.05)
     assert ref["orbit_error"] == pytest.approx((amp(17) - amp(33)) / 3, rel=0.07)
     # decided: within even if the reference were off by its whole error estimate

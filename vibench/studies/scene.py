@@ -369,13 +369,14 @@ def whirl_table(rows: pd.DataFrame, store) -> tuple[pd.DataFrame, dict]:
                      "cost_per_time_s": float(r["wall_time_s"]) / float(r["t_final"])})
     if not runs:
         return pd.DataFrame(columns=WHIRL_COLUMNS), {}
-    # the reference ladder: the (scheme, dt) with the most node counts (then the finest,
-    # then the smaller dt)
+    # the reference ladder: among the (scheme, dt) with three node counts or more (or
+    # else all), the one reaching the finest nodes, then the one at the smaller dt
     groups: dict[tuple, list] = {}
     for run in runs:
         groups.setdefault((run["scheme"], run["dt"]), []).append(run)
-    (_, dt_ref), mine = max(groups.items(), key=lambda kv: (
-        len({r["nodes"] for r in kv[1]}), max(r["nodes"] for r in kv[1]), -kv[0][1]))
+    rich = {k: g for k, g in groups.items() if len({r["nodes"] for r in g}) >= 3} or groups
+    (_, dt_ref), mine = max(rich.items(), key=lambda kv: (
+        max(r["nodes"] for r in kv[1]), -kv[0][1], len({r["nodes"] for r in kv[1]})))
     ladder = sorted(mine, key=lambda r: r["nodes"])
     finest = ladder[-1]
     ref: dict = {"scheme": finest["scheme"], "nodes": [r["nodes"] for r in ladder],
