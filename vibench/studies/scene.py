@@ -203,8 +203,7 @@ def onset_search(plan: Plan, study: str) -> Search:
     spatial = params + (("gravity", 0.0), ("motion", "planar"))
     (lin,) = yield [Cell(SPATIAL_CASE, None, nodes=nodes, params=spatial, task="stability",
                          study=study)]
-    app = apparent(pd.DataFrame(runs))
-    app = app[app["u_app"].notna() & ((app["u_app"] / u_ref - 1).abs() <= TOL)]
+    app = onset_within(pd.DataFrame(runs), u_ref)
     if lin.get("status") != "ok" or app.empty:
         return
     target = plan.case(SPATIAL_CASE, nodes, spatial)
@@ -251,16 +250,20 @@ def apparent(rows: pd.DataFrame) -> pd.DataFrame:
                                       "cost_per_time_s"])
 
 
+def onset_within(rows: pd.DataFrame, u_ref: float) -> pd.DataFrame:
+    """The onset's (scheme, nodes, dt) whose apparent u_cf is within TOL of ``u_ref``
+    and whose cost was measured (``apparent``'s rows)."""
+    app = apparent(rows) if len(rows) else apparent(pd.DataFrame(columns=["case", "scheme"]))
+    return app[app["u_app"].notna() & ((app["u_app"] / u_ref - 1).abs() <= TOL)
+               & app["cost_per_time_s"].notna()]
+
+
 def cheapest_onset(rows: pd.DataFrame, u_ref: float) -> dict | None:
     """The cheapest (scheme, dt) whose apparent u_cf is within TOL of ``u_ref``."""
     if rows is None or not len(rows):
         return None
-    app = apparent(rows)
-    ok = app[app["u_app"].notna() & ((app["u_app"] / u_ref - 1).abs() <= TOL)
-             & app["cost_per_time_s"].notna()]
-    if ok.empty:
-        return None
-    return ok.loc[ok["cost_per_time_s"].idxmin()].to_dict()
+    ok = onset_within(rows, u_ref)
+    return None if ok.empty else ok.loc[ok["cost_per_time_s"].idxmin()].to_dict()
 
 
 # --- the whirling hose's observables -----------------------------------------------
@@ -446,7 +449,7 @@ class Scene(AbstractStudy):
         choice: list[dict] = []
         if ref is not None:
             blocks += self._onset(rows, ref, choice)
-        whirl = _study_rows(store, "whirl")
+        whirl = rp.rows_of(store.table(), "whirl")
         table, wref = whirl_table(whirl, store)
         if len(table):
             blocks += _whirl_blocks(table, wref, choice)
@@ -470,15 +473,13 @@ class Scene(AbstractStudy):
         parts = []
         ref = reference_of(_first(rows, task="extrapolate"))
         if ref is not None:
-            app = apparent(rows)
-            app = app[app["u_app"].notna() & ((app["u_app"] / ref[0] - 1).abs() <= TOL)
-                      & app["cost_per_time_s"].notna()]
+            app = onset_within(rows, ref[0])
             if len(app):
                 parts.append(_family_text(
                     "the flutter onset (u_cf within 1%)",
                     [(r["scheme"], r["nodes"], r["dt"], r["cost_per_time_s"], True)
                      for _, r in app.iterrows()]))
-        table, _ = whirl_table(_study_rows(store, "whirl"), store)
+        table, _ = whirl_table(rp.rows_of(store.table(), "whirl"), store)
         if len(table):
             parts.append(_family_text(
                 "the whirling hose (amplitude, frequency and orbit within 1%)",
@@ -668,11 +669,6 @@ def _first(rows: pd.DataFrame, task: str) -> dict | None:
         return None
     got = rows[rows["task"] == task]
     return got.iloc[0].to_dict() if len(got) else None
-
-
-def _study_rows(store, study: str) -> pd.DataFrame:
-    table = store.table()
-    return table[table["study"] == study] if len(table) else table
 
 
 def _setup_of(row) -> str:
