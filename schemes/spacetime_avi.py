@@ -1,0 +1,229 @@
+"""Asynchronous space-time variational integrator: each element at its own time step.
+
+Lew, Marsden, Ortiz & West (2003), secs. 4-5.  The space-time mesh is not a
+product: element ``e`` (a segment) has its own instants ``t = j dt / k_e``, an
+integer fraction of the macro step ``dt``.  The discrete action sums, per
+element, its potential at its own instants times its step, and per node the
+kinetic energy of free flight between its consecutive updates,
+
+    S_d = sum_nodes sum_updates 1/2 m_a |x_a^{i+1} - x_a^i|^2 / (t^{i+1} - t^i)
+          - sum_e sum_j (dt / k_e) V_e(x(t_e^j)),
+
+whose stationarity is the event sequence in time order: between events the
+nodes drift at constant velocity, and at each of its instants an element kicks
+its two nodes by ``-(dt / k_e) grad V_e``.  The first and last instants of a
+run carry half weight (the discrete Legendre transforms at the two ends), so
+that with every ``k_e = 1`` this is Stoermer-Verlet, the trapezoidal scheme
+``spacetime-vi`` takes on a separable model (tests/test_avi.py checks the two
+coincide to round-off).  With the events on the macro step's fine grid it is
+also the impulse multiple-time-step method (r-RESPA) of the element split.
+
+Properties as the paper gives them, each measured: symplectic in the
+space-time (multisymplectic) sense; linear and angular momentum exact, since
+each element's potential is invariant under rigid motions of its two nodes and
+a drift conserves both (the conformance suite: round-off per step); energy not
+exactly conserved but near-conserved, except at resonant steps (Fong, Darve &
+Lew 2008: when the macro step is near a multiple of the half-period of a stiff
+mode; the ``asynchronous`` study charts them).
+
+The level rule.  Each element's local limit is ``2 / omega_e``, with
+``omega_e^2`` the largest eigenvalue of its stiffness (the Hessian of ``V_e`` at
+the stress-free configuration) over its share of its nodes' masses (a node's mass
+split equally among its elements): by Irons' element eigenvalue theorem the
+mesh's highest frequency is at most the largest ``omega_e``.  The softest
+element has level 1; element ``e`` takes ``k_e = ceil(limit_max / limit_e)``,
+rounded up to a divisor of the largest level, so that every element's events
+lie on the fine grid ``dt / K`` and every element steps within its own limit
+whenever ``dt`` is within the softest one's.  The levels depend on the mesh and
+the material only, not on ``dt``: a ladder of macro steps refines every element
+by the same factor, and the observed order in ``dt`` is the scheme's.
+
+Compiled: the elements are grouped by level; one macro step is a half kick of
+all, then ``K - 1`` fine sub-steps in a ``lax.scan`` (drift every node, kick the
+groups whose instants fall there, a ``lax.switch`` over the distinct patterns of
+active groups), then a drift and a half kick of all (whose gradients the next
+macro step reuses).  No Python loop over events; one executable per mesh and
+level pattern, ``dt`` and the step count traced.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar, final
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vibench import Trajectory
+from vibench._compiled import compiled, timed
+from vibench._interfaces import AbstractCase, AbstractScheme
+from vibench._loops import NOT_FINITE, frame_loop, step_measures
+from vibench.models.graded_rod import SegmentedModel
+
+#: a level ratio within this relative margin of an integer rounds down to it (the
+#: contrast 100 rod's ratio is 10 up to round-off)
+RATIO_SLACK = 1e-9
+
+
+def element_frequencies(model: SegmentedModel, prm) -> np.ndarray:
+    """``omega_e`` of every segment: its stiffness at the stress-free configuration over its
+    share of its nodes' masses (Irons' element eigenvalue bound)."""
+    n, d = model.nodes, model.dof_per_node
+    seg = np.arange(n - 1)
+    q = jnp.asarray(model.reference_configuration(prm)).reshape(n, d)
+
+    def energy(x, e):
+        return model.segment_energy(x[None, :d], x[None, d:], prm, e[None])[0]
+
+    hess = jax.jit(jax.vmap(jax.hessian(energy)))(
+        jnp.concatenate([q[:-1], q[1:]], axis=1), jnp.asarray(seg))
+    count = np.bincount(np.concatenate([seg, seg + 1]), minlength=n)
+    mass = np.asarray(model.mass_diagonal(prm)).reshape(n, d) / count[:, None]
+    share = np.concatenate([mass[:-1], mass[1:]], axis=1)  # (segments, 2 d)
+    scale = 1.0 / np.sqrt(share)
+    scaled = np.asarray(hess) * scale[:, :, None] * scale[:, None, :]
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(scaled)[:, -1], 0.0))
+
+
+def levels_of(omega: np.ndarray) -> np.ndarray:
+    """The level rule (module docstring): ``k_e`` from each element's local limit ``2/omega_e``."""
+    ratio = omega / omega.min()
+    k = np.ceil(ratio * (1.0 - RATIO_SLACK)).astype(int)
+    top = int(k.max())
+    divisors = np.array([j for j in range(1, top + 1) if top % j == 0])
+    return divisors[np.searchsorted(divisors, k)]
+
+
+def _group_gradient(model: SegmentedModel, prm, idx: np.ndarray):
+    """``q -> grad sum_{e in idx} V_e(q)`` (flat), gathering only the group's nodes."""
+    n, d = model.nodes, model.dof_per_node
+    contiguous = bool(np.all(np.diff(idx) == 1))
+    lo, hi = int(idx[0]), int(idx[-1]) + 1
+
+    def energy(qa, qb):
+        return jnp.sum(model.segment_energy(qa, qb, prm, idx))
+
+    def grad(q):
+        g = q.reshape(n, d)
+        if contiguous:
+            ga, gb = jax.grad(energy, argnums=(0, 1))(g[lo:hi], g[lo + 1:hi + 1])
+            out = jnp.zeros((n, d)).at[lo:hi].add(ga).at[lo + 1:hi + 1].add(gb)
+        else:
+            ga, gb = jax.grad(energy, argnums=(0, 1))(g[idx], g[idx + 1])
+            out = jnp.zeros((n, d)).at[idx].add(ga).at[idx + 1].add(gb)
+        return out.reshape(-1)
+
+    return grad
+
+
+def macro_step(model: SegmentedModel, prm, dt, levels: np.ndarray):
+    """``((q, p, g_half)) -> (state, counts, converged)``: one macro step of ``dt``.
+
+    ``g_half`` is ``sum_e grad V_e(q) / (2 k_e)`` at the current ``q``: the half kick's
+    gradient, computed at the end of each macro step and reused at the start of the next.
+    """
+    top = int(levels.max())
+    by_level = {int(k): _group_gradient(model, prm, np.flatnonzero(levels == k))
+                for k in np.unique(levels)}
+    inv_m = 1.0 / model.mass_diagonal(prm)
+    tau = dt / top
+    # the levels whose instants fall on fine sub-step j (1 .. top - 1), and the distinct
+    # patterns among them: the branches of the scan's switch
+    active = [tuple(k for k in by_level if j % (top // k) == 0) for j in range(1, top)]
+    patterns = sorted(set(active))
+    index = np.array([patterns.index(a) for a in active], dtype=np.int32)
+
+    def impulse(pattern, weight):
+        return lambda q: sum(weight / k * by_level[k](q) for k in pattern)
+
+    branches = [impulse(pat, 1.0) for pat in patterns]
+    half = impulse(tuple(by_level), 0.5)
+
+    def sub(carry, branch):
+        q, p = carry
+        q = q + tau * inv_m * p
+        kick = branches[0](q) if len(branches) == 1 else jax.lax.switch(branch, branches, q)
+        return (q, p - dt * kick), None
+
+    def step(state):
+        q, p, g_half = state
+        p = p - dt * g_half
+        if top > 1:
+            (q, p), _ = jax.lax.scan(sub, (q, p), jnp.asarray(index))
+        q = q + tau * inv_m * p
+        g_half = half(q)
+        return (q, p - dt * g_half, g_half), jnp.zeros(2, int), jnp.asarray(True)
+
+    return step, half
+
+
+@final
+class SpacetimeAVI(AbstractScheme):
+    name: ClassVar[str] = "spacetime-avi"
+    description: ClassVar[str] = (
+        "asynchronous space-time variational integrator: each element at its own integer "
+        "fraction of the step (2nd order, symplectic, explicit)")
+    family: ClassVar[str] = "variational"
+    temporal_order: ClassVar[int] = 2
+    symplectic: ClassVar[bool] = True
+    implicit: ClassVar[bool] = False
+    model_kinds: ClassVar[frozenset[str]] = frozenset({"lagrangian"})
+    conserves: ClassVar[frozenset[str]] = frozenset(
+        {"linear_momentum", "angular_momentum", "energy_bounded"})
+
+    def supports(self, case: AbstractCase) -> bool:
+        model = case.model
+        return (isinstance(model, SegmentedModel) and model.kind in self.model_kinds
+                and model.closed and not model.lie)
+
+    def levels(self, case: AbstractCase) -> np.ndarray:
+        """Each segment's level ``k_e`` on ``case`` (its step is ``dt / k_e``)."""
+        prm = {k: np.float64(v) for k, v in case.model_params().items()}
+        return levels_of(element_frequencies(case.model, prm))
+
+    def solve(self, case: AbstractCase, dt, steps, frames=201, rtol=None, atol=None, repeats=1,
+              max_steps=None):
+        model = case.model
+        levels = self.levels(case)
+        prm = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in case.model_params().items()}
+        q0, v0 = (jnp.asarray(a, dtype=jnp.float64) for a in case.initial_state())
+
+        def run(prm, q0, v0, dt, steps, fold):
+            step, half = macro_step(model, prm, dt, levels)
+            mass = model.mass_diagonal(prm)
+            base = step_measures(model, prm)
+
+            def measure(s):  # (q, p): the velocity of a diagonal mass
+                return base(s[0], s[1] / mass, s[1], jnp.zeros(()))
+
+            return frame_loop(step, (q0, mass * v0, half(q0)), steps, frames,
+                              save=lambda s: s[:2], measure=measure, fold=fold)
+
+        fold = frames - 1 < steps
+        args = (prm, q0, v0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps),
+                jnp.asarray(fold))
+        key = (type(self).__name__, model.static_key(), frames, tuple(int(k) for k in levels))
+        exe, compile_s = compiled(key, lambda: run, args)
+        ((qs, ps), ks, _, bad, code, extremes), wall = timed(exe, args, repeats)
+        bad, code = int(bad), int(code)
+        status, reason, failed = "ok", None, None
+        if code == NOT_FINITE:
+            status, reason, failed = "unstable", f"state not finite at step {bad}", bad
+        taken = int(np.asarray(ks)[-1])
+        return Trajectory(
+            t=np.asarray(ks) * dt, q=np.asarray(qs), p=np.asarray(ps),
+            status=status, reason=reason, failed_step=failed,
+            wall_time_s=wall, compile_time_s=compile_s, repeats=repeats,
+            # element updates in units of a whole-rod force evaluation
+            stats={"num_steps": taken, "newton_iterations": None, "jacobian_updates": None,
+                   "rhs_evals": taken * float(levels.sum()) / len(levels)},
+            extremes=(jax.tree_util.tree_map(lambda x: float(np.asarray(x)), extremes)
+                      if fold else None),
+        )
+
+
+def expected_gain(levels: np.ndarray) -> float:
+    """Element updates per macro step of a uniform step at the finest level over the
+    asynchronous scheme's: ``segments * K / sum_e k_e``."""
+    return len(levels) * int(levels.max()) / float(levels.sum())
+
