@@ -38,6 +38,13 @@ whenever ``dt`` is within the softest one's.  The levels depend on the mesh and
 the material only, not on ``dt``: a ladder of macro steps refines every element
 by the same factor, and the observed order in ``dt`` is the scheme's.
 
+It runs the models that are sums of segment energies with a lumped mass
+(``SegmentedModel``).  The tubes are not: their fluid's kinetic energy couples
+neighbouring nodes and labels, and each segment's volume constraint holds
+their positions at one instant, which neighbours kicked at their own instants
+would make one implicit system per macro step (docs/studies.md, "Why the tubes
+are not stepped asynchronously").
+
 Compiled: the elements are grouped by level; one macro step is a half kick of
 all, then ``K - 1`` fine sub-steps in a ``lax.scan`` (drift every node, kick the
 groups whose instants fall there, a ``lax.switch`` over the distinct patterns of

@@ -921,6 +921,43 @@ def critical_speed_chart(computed: pd.DataFrame, reference: pd.DataFrame | None 
 DPI = 150
 
 
+def resonance_chart(pts: pd.DataFrame, title: str | None = None) -> Figure:
+    """Energy error against the macro step (in stiff half-periods, one line per contrast)
+    and against the step ratio (``vibench.studies.asynchronous.resonance_points``)."""
+    fig, (left, right) = _new_figure(2, width=11.0)
+    ok = pts[pts["energy"].notna() & (pts["energy"] > 0)]
+    top = float(ok["energy"].max()) * 10 if not ok.empty else 1.0
+    for ax, sweeps, x in ((left, [k for k in pts["sweep"].unique() if k != "ratio"],
+                           "half_periods"), (right, ["ratio"], "ratio")):
+        for j, key in enumerate(sorted(sweeps, key=lambda k: float(k) if k != "ratio" else 0)):
+            g = pts[pts["sweep"] == key].sort_values(x)
+            label = "step-ratio sweep" if key == "ratio" else f"contrast {float(key):g}"
+            color = "tab:green" if key == "ratio" else ("tab:blue", "tab:orange", "tab:purple")[
+                j % 3]
+            good = g[g["energy"].notna()]
+            ax.plot(good[x], good["energy"], color=color, marker="o", ms=4, lw=1, label=label)
+            res = good[good["resonant"]]
+            ax.scatter(res[x], res["energy"], color="tab:red", s=30, zorder=4)
+            div = g[g["energy"].isna()]
+            ax.scatter(div[x], np.full(len(div), top), facecolors="none", edgecolors=color,
+                       marker="^", s=36, zorder=4)
+        ax.set_yscale("log")
+        ax.set_ylabel("max relative energy error")
+    if not pts.empty:
+        ax = left
+        lo, hi = ax.get_xlim()
+        for n in range(1, int(hi) + 1):
+            ax.axvline(n, color="0.7", lw=0.8, ls=":")
+    left.scatter([], [], color="tab:red", s=30, label="resonant")
+    left.scatter([], [], facecolors="none", edgecolors="0.3", marker="^", s=36,
+                 label="diverged (drawn at the top)")
+    left.set_xlabel("macro step in stiff half-periods, dt omega_stiff / pi")
+    right.set_xlabel("step ratio k (contrast k^2), dt at half the soft limit")
+    _legend(left)
+    _legend(right)
+    return _finish(fig, [left, right], title)
+
+
 def save_png(fig: Figure, path: str | os.PathLike, dpi: int = DPI) -> None:
     """Write the figure as a PNG, atomically."""
     buf = io.BytesIO()

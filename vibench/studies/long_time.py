@@ -116,8 +116,11 @@ def _equal_dt_text(rows: pd.DataFrame, energy_col: str, peer: str) -> str:
     return f"{energy_col} at equal dt, " + "; ".join(parts) + "."
 
 
-def long_time_blocks(case: str, rows: pd.DataFrame) -> list:
-    """Study `long-time`: energy and trajectory error against wall time, at equal accuracy."""
+def long_time_blocks(case: str, rows: pd.DataFrame, label: str = "") -> list:
+    """Study `long-time`: energy and trajectory error against wall time, at equal accuracy.
+
+    ``label``: what tells this setup from others of the same case and nodes (a parameter).
+    """
     from vibench import _plotting as plots
 
     energy_col = energy_measure(rows)
@@ -134,11 +137,13 @@ def long_time_blocks(case: str, rows: pd.DataFrame) -> list:
             "error_vs_reference"]
     axes = verdict.axes_of(rows)
     nodes = rp.unique_text(rows, "nodes")
-    title = f"{case}: work-precision" + (f", {nodes} nodes" if nodes else "") + (
-        f", t = {horizon}" if horizon else "")
+    title = f"{case}: work-precision" + (f", {label}" if label else "") + (
+        f", {nodes} nodes" if nodes else "") + (f", t = {horizon}" if horizon else "")
     blocks: list = [
-        Heading(f"`{case}`" + (f", {nodes} nodes" if nodes else ""), 3),
-        Image(rp.slug(case) + (f"-{nodes}" if nodes else "") + "-long-time", title,
+        Heading(f"`{case}`" + (f", {label}" if label else "")
+                + (f", {nodes} nodes" if nodes else ""), 3),
+        Image(rp.slug(case + (f" {label}" if label else "")) + (f"-{nodes}" if nodes else "")
+              + "-long-time", title,
               plots.axes_chart(rows, axes, title, verdict.TARGETS)),
         Para("Every scheme" + (f" to t = {horizon}" if horizon else "") + ": each accuracy "
              "axis the case has (the " + what + ", the error of the configuration at "
