@@ -67,6 +67,8 @@ from vibench._interfaces import AbstractCase, AbstractScheme
 from vibench._loops import NOT_FINITE, frame_loop, step_measures
 from vibench.models.graded_rod import SegmentedModel
 
+#: the levels of each (mesh, parameters) seen in this process
+_LEVELS: dict[tuple, np.ndarray] = {}
 #: a level ratio within this relative margin of an integer rounds down to it (the
 #: contrast 100 rod's ratio is 10 up to round-off)
 RATIO_SLACK = 1e-9
@@ -184,9 +186,13 @@ class SpacetimeAVI(AbstractScheme):
                 and model.closed and not model.lie)
 
     def levels(self, case: AbstractCase) -> np.ndarray:
-        """Each segment's level ``k_e`` on ``case`` (its step is ``dt / k_e``)."""
+        """Each segment's level ``k_e`` on ``case`` (its step is ``dt / k_e``); computed once
+        per mesh and parameters (a Hessian per element, about 0.2 s)."""
         prm = {k: np.float64(v) for k, v in case.model_params().items()}
-        return levels_of(element_frequencies(case.model, prm))
+        key = (case.model.static_key(), tuple(sorted(prm.items())))
+        if key not in _LEVELS:
+            _LEVELS[key] = levels_of(element_frequencies(case.model, prm))
+        return _LEVELS[key]
 
     def solve(self, case: AbstractCase, dt, steps, frames=201, rtol=None, atol=None, repeats=1,
               max_steps=None):

@@ -26,19 +26,25 @@ def test_plans_default_full_and_quick():
     coarsest = round(asy.T_FINAL / max(asy.DTS))
     adaptive = [s for s in runs if s.adaptive
                 and (s.step_budget(case, adaptive=True) or np.inf) >= 2 * coarsest]
-    assert "diffrax-tsit5" in {s.name for s in adaptive}
+    # one explicit 5(4) pair on the default grid: the family's representative
+    default_adaptive = [s for s in adaptive if s.name != "diffrax-dopri5"]
+    assert "diffrax-tsit5" in {s.name for s in default_adaptive}
     searches = study.searches(plan)
     assert study.cells(plan) == []
-    assert len(searches) == len(asy.CONTRASTS) * (len(fixed) + len(adaptive))
-    # the full grid adds symplectic Euler (order 1) at each contrast
-    assert len(study.searches(make_plan(full=True))) == len(searches) + len(asy.CONTRASTS)
+    assert len(searches) == len(asy.DEFAULT_CONTRASTS) * (len(fixed) + len(default_adaptive))
+    # the full grid: every contrast, symplectic Euler (order 1) and Dopri5
+    assert len(study.searches(make_plan(full=True))) == len(asy.CONTRASTS) * (
+        len(fixed) + 1 + len(adaptive))
     assert not study.searches(make_plan(quick=True))
     (first,) = next(searches[0])
     assert (first.case, first.nodes, first.reference, first.study) == (
         asy.CASE, asy.NODES, True, "asynchronous")
     assert first.steps * first.dt == pytest.approx(asy.T_FINAL)
     res = asy.Resonance().cells(plan)
-    assert len(res) == len(asy.CONTRASTS) * len(asy.RESONANCE_FRACTIONS) + len(asy.RATIOS)
+    assert len(res) == (len(asy.DEFAULT_CONTRASTS) * len(asy.RESONANCE_FRACTIONS)
+                        + len(asy.RATIOS))
+    assert len(asy.Resonance().cells(make_plan(full=True))) == (
+        len(asy.CONTRASTS) * len(asy.RESONANCE_FRACTIONS) + len(asy.RATIOS))
     assert {c.scheme for c in res} == {"spacetime-avi"}
     assert all(c.steps == asy.RESONANCE_STEPS for c in res)
     assert not asy.Resonance().cells(make_plan(quick=True))

@@ -28,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import math
 import signal
 import sys
 import threading
@@ -80,7 +81,11 @@ def _batch_key(cell: Cell) -> tuple:
 
 
 def _cost(cells: list[Cell]) -> float:
-    """A rough size of a batch, to start the longest first."""
+    """A rough size of a batch, to start the longest first.  A timing study's reference (a
+    Dopri8 solve at rtol 1e-12 to its horizon, 5 to 40 s) counts as the costliest, so that
+    none is left for the end of the phase."""
+    if any(c.task == "reference" for c in cells):
+        return math.inf
     return sum((c.steps or 10_000) * (c.nodes or 16) * max(c.repeats, 1) for c in cells)
 
 
@@ -307,10 +312,14 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
     # the quick grid is a smoke test and CI's regression gate: its timings mean nothing,
     # so its timing studies run beside the other cells
     timing = set() if quick else {s.name for s in chosen if s.timing}
-    # the references of the timing studies' runs are solved beside the other cells, so
-    # that a timed batch never waits on one (they are kept on disk, not as rows)
+    # and their searches' first rounds (a later round changes dt or the tolerance only)
+    first = [c for c in _first_rounds([s for s in chosen if s.name in timing], plan)
+             if not store.has(c.id, version(c))]
+    # the references of the timing studies' runs (their cells' and their searches' first
+    # rounds', whose later rounds end at the same time) are solved beside the other cells,
+    # so that a timed batch never waits on one (they are kept on disk, not as rows)
     refs = {}
-    for c in static.values():
+    for c in list(static.values()) + first:
         if c.study in timing and c.reference and c.task == "run":
             case = plan.case(c.case, c.nodes, c.params)
             dt = case.default_dt if c.dt is None else c.dt
@@ -326,9 +335,6 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
         if row is not None:
             stale[c.scheme or f"{c.case} (linear theory)"] += 1
         todo.append(c)
-    # and their searches' first rounds (a later round changes dt or the tolerance only)
-    first = [c for c in _first_rounds([s for s in chosen if s.name in timing], plan)
-             if not store.has(c.id, version(c))]
     warm = _warm_cells([c for c in todo if c.study in timing] + first, plan)
     n_search = len(searches[False]) + len(searches[True])
     log(f"vibench bench: {len(chosen)} studies, {len(static)} cells and {n_search} searches "

@@ -2,7 +2,8 @@
 where it fails.
 
 ``asynchronous`` (a timing study): the graded rod (32 nodes, the last tenth
-``CONTRASTS`` times stiffer) over five periods of its lowest bending mode
+``CONTRASTS`` times stiffer: 100 on the default grid, 10 and 100 on the full grid,
+``vibench bench --full``) over five periods of its lowest bending mode
 (hundreds of periods of its stiff modes), every scheme that runs it but
 symplectic Euler (first order; on this separable model it takes
 ``spacetime-vi``'s configurations, tests/test_equivalence.py), which the full
@@ -18,7 +19,7 @@ at equal energy and equal configuration error, with the gain the count of
 element updates predicts beside the measured one.
 
 ``resonance``: ``spacetime-avi`` over ``RESONANCE_STEPS`` macro steps, its
-energy error against the macro step at each contrast (a dense ladder up to
+energy error against the macro step at each contrast of the grid (a dense ladder up to
 the soft elements' limit), and against the step ratio at a fixed macro step
 (contrast ``k^2`` gives ratio ``k``).  Fong, Darve & Lew (2008) predict
 resonances where the macro step is near a multiple of half a period of a
@@ -56,12 +57,14 @@ from vibench.studies.long_time import (
 CASE = "graded-rod"
 NODES = 32
 CONTRASTS = (10.0, 100.0)
+#: the contrasts of the default grid (the full grid runs every one of ``CONTRASTS``)
+DEFAULT_CONTRASTS = (100.0,)
 #: macro steps, from the soft elements' limit (about 1e-3 at 32 nodes) down
 DTS = (8e-4, 4e-4, 2e-4, 1e-4, 5e-5, 2.5e-5, 1.25e-5)
 #: five periods of the lowest bending mode, a whole number of the largest step
 T_FINAL = round(5 * LOWEST_PERIOD / DTS[0]) * DTS[0]
 #: a fixed-step ladder stops after the first rung that took longer than this (s)
-WALL_CAP = 1.5
+WALL_CAP = 1.0
 #: the equal-accuracy targets of the gain table (the rungs reach them on both axes)
 GAIN_TARGETS = (1e-2, 1e-3, 1e-4)
 AXES = (("energy_error", "energy"), ("error_vs_reference", "configuration"))
@@ -190,9 +193,9 @@ class Asynchronous(AbstractStudy):
     name: ClassVar[str] = "asynchronous"
     title: ClassVar[str] = "Asynchronous steps on the graded rod"
     question: ClassVar[str] = (
-        "When a tenth of a rod is 10 or 100 times stiffer, what does giving each element its "
-        "own time step save against a uniform step and against Runge-Kutta, at equal energy "
-        "and equal configuration error?")
+        "When a tenth of a rod is 100 times stiffer (or 10, on the full grid), what does "
+        "giving each element its own time step save against a uniform step and against "
+        "Runge-Kutta, at equal energy and equal configuration error?")
     description: ClassVar[str] = "graded rod: asynchronous against uniform steps (timing)"
     order: ClassVar[int] = 91
     timing: ClassVar[bool] = True
@@ -200,7 +203,8 @@ class Asynchronous(AbstractStudy):
     def _setups(self, plan: Plan):
         if not plan.has_case(CASE) or plan.quick:
             return []
-        return [(_params(c), DTS, TOLERANCES, T_FINAL) for c in CONTRASTS]
+        return [(_params(c), DTS, TOLERANCES, T_FINAL)
+                for c in (CONTRASTS if plan.full else DEFAULT_CONTRASTS)]
 
     def cells(self, plan: Plan) -> list[Cell]:
         return []
@@ -250,7 +254,7 @@ def resonance_cells(plan: Plan, study: str) -> list[Cell]:
             or not any(s.name == AVI for s in plan.supporting(CASE))):
         return []
     out = []
-    for contrast in CONTRASTS:
+    for contrast in CONTRASTS if plan.full else DEFAULT_CONTRASTS:
         soft, _, _ = frequencies(contrast)
         out += [Cell(CASE, AVI, nodes=NODES, dt=float(f * 2.0 / soft), steps=RESONANCE_STEPS,
                      params=_params(contrast), frames=101, study=study)

@@ -10,7 +10,9 @@ ladder ``STIFF_DTS`` or ``CANTILEVER_DTS`` (rungs past a scheme's stability
 limit are rows that say so), the adaptive ones down the tolerance ladder
 ``TOLERANCES`` (a search; each run takes at most ``ADAPTIVE_FACTOR`` times
 the steps of the finest fixed rung); both stop at the scheme's declared step
-budget.
+budget.  Of the adaptive schemes of one family, order and implicitness the default
+grid takes the family's representative (``one_per_kind``: Tsit5, not Dopri5, for
+the explicit 5(4) pairs); the full grid takes them all.
 """
 
 from __future__ import annotations
@@ -237,8 +239,25 @@ def tolerances(plan: Plan, study: str, case: str, nodes: int, params, t_final: f
 
     # a scheme whose declared budget is below ADAPTIVE_FACTOR times the coarsest fixed
     # rung's steps is left out: its runs would stop at the budget, short of any tolerance
-    return [search(s) for s in plan.supporting(case, nodes, params, where=lambda s: s.adaptive)
+    adaptive = one_per_kind(plan, plan.supporting(case, nodes, params,
+                                                  where=lambda s: s.adaptive))
+    return [search(s) for s in adaptive
             if (s.step_budget(inst, adaptive=True) or math.inf) >= ADAPTIVE_FACTOR * min_steps]
+
+
+def one_per_kind(plan: Plan, schemes: list) -> list:
+    """On the default grid, of the schemes of one family, order and implicitness, the
+    family's representative where it is one of them, else all: Tsit5 for the explicit
+    5(4) pairs (Dopri5 is the other, the same order and stages, and with its own
+    stability region in the ``dt-limit`` study).  The full grid takes every scheme."""
+    if plan.full:
+        return list(schemes)
+    kinds: dict[tuple, list] = {}
+    for s in schemes:
+        kinds.setdefault((s.family, s.temporal_order, s.implicit), []).append(s)
+    keep = {s.name for group in kinds.values()
+            for s in ([m for m in group if m.representative] or group)}
+    return [s for s in schemes if s.name in keep]
 
 
 def _by_setup(rows: pd.DataFrame):
@@ -299,11 +318,20 @@ class LongTime(AbstractStudy):
                  for r in verdict.verdict_rows(case + ("" if pd.isna(nodes) else
                                                       f", {nodes} nodes"),
                                                g.reset_index(drop=True))]
+        # the graded rod's work-precision runs (the `asynchronous` study), per contrast
+        graded = rp.rows_of(store.table(), "asynchronous")
+        if not graded.empty:
+            contrast = graded["params"].map(lambda p: rp.param(p, "contrast"))
+            for (case, nodes), g in _by_setup(graded):
+                for c, gc in g.groupby(contrast.loc[g.index], sort=True):
+                    table += verdict.verdict_rows(f"{case}, contrast {c:g}, {nodes} nodes",
+                                                  gc.reset_index(drop=True))
         if not table:
             return []
         return [
             Para("Which family is cheaper at equal accuracy, per case, accuracy axis and "
-                 "target, from the long-time work-precision runs (the `long-time` study): the "
+                 "target, from the long-time work-precision runs (the `long-time` study, and "
+                 "the graded rod's of the `asynchronous` study): the "
                  "cheapest variational and the cheapest Runge-Kutta scheme, each at the wall "
                  "time where its front of runs reaches the target (interpolated between "
                  "rungs; '<=' where its cheapest run is already below it; 'a - b' where "
