@@ -56,8 +56,8 @@ class GradedRodCase(AbstractCase):
     #: the smoke runs (and the conservation checks, at the defaults) on three nodes: the
     #: second of the two segments stiff
     smoke: ClassVar[dict] = {"nodes": 3, "params": convergence["params"]}
-    #: the other schemes' orders are measured on free-rod-2d in the default test session;
-    #: here with ``nox -s verify`` (spacetime-avi's in tests/test_avi.py, in both)
+    #: the orders of the schemes that also run free-rod-2d are measured there in the default
+    #: test session; here, spacetime-avi's among them, with ``nox -s verify``
     slow_checks: ClassVar[frozenset[str]] = frozenset({"temporal_order"})
     diagnostics: ClassVar[frozenset[str]] = frozenset({"energy", "momentum"})
 

@@ -11,8 +11,6 @@ from vibench._bench import make_plan
 from vibench._study import run_to_end
 from vibench.studies import asynchronous as asy
 
-pytestmark = pytest.mark.xdist_group("graded-rod")
-
 
 def test_plans_default_full_and_quick():
     study, plan = asy.Asynchronous(), make_plan()

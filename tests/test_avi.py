@@ -4,7 +4,8 @@ What the scheme claims, each checked against something that could fail: the
 level rule; the event sequence in time order (against a plain loop over the
 events, written apart from the compiled schedule); the coincidence with
 ``spacetime-vi`` where every level is 1; exact momentum maps over 10^4 macro
-steps; its observed order in the macro step.
+steps.  Its observed order in the macro step is the conformance suite's
+(``nox -s verify``: the graded rod's order checks are marked slow).
 """
 
 import numpy as np
@@ -13,10 +14,8 @@ from vibench.schemes.spacetime_avi import element_frequencies, expected_gain, le
 
 from vibench import _registry
 from vibench._runner import Cell, make_case, run_cell
-from vibench.conformance import EPS, check_temporal_order
+from vibench.conformance import EPS
 from vibench.models.graded_rod import stiff_segments
-
-pytestmark = pytest.mark.xdist_group("graded-rod")
 
 
 def test_levels_round_up_to_divisors_of_the_finest():
@@ -114,9 +113,3 @@ def test_momentum_maps_exact_over_ten_thousand_macro_steps(contrast):
     assert row["status"] == "ok", row["reason"]
     for col in ("momentum_error", "angular_momentum_error"):
         assert row[col] <= 10 * EPS * steps, (col, row[col])
-
-
-def test_observed_order_in_the_macro_step():
-    """The conformance suite's order check, here in the default test session (the graded
-    rod's order checks of the other schemes run with ``nox -s verify``)."""
-    check_temporal_order("spacetime-avi", "graded-rod")

@@ -83,5 +83,8 @@ def test_a_bound_at_the_stability_limit_has_a_floor_that_can_decide():
     ada = pd.DataFrame({"scheme": "b", "rtol": [1e-3, 1e-4, 1e-5], "dt": 1e-4,
                         "status": "ok", "num_steps": [1000, 1100, 2000]})
     assert vd.floor_of(ada.iloc[0], ada) == 1 / vd.STABILITY_BOUND
-    assert vd.floor_of(ada.iloc[1], ada) is None  # 1e-5 added 1.8x: tolerance-bound
+    # or a tenfold looser one saved fewer than that factor (1e-3 took 1000 of 1100 steps)
+    assert vd.floor_of(ada.iloc[1], ada) == 1 / vd.STABILITY_BOUND
+    # 1e-4 saved 45% of 1e-5's steps and nothing tighter ran: tolerance-bound
+    assert vd.floor_of(ada.iloc[2], ada) is None
     assert vd.Cost(1.0, bound=True, floor=0.5).text() == "0.5 - 1 s"

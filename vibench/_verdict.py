@@ -14,7 +14,8 @@ cheaper (``floor_of``): a fixed-step scheme whose next coarser rung was
 unstable or failed needs at least ``dt / dt_failed`` of its cheapest run's
 time (cost in proportion to steps, its stability limit between the two), and
 an adaptive run that is stability-bound (a tenfold tighter tolerance added
-fewer than ``STABILITY_BOUND`` times the steps) needs at least
+fewer than ``STABILITY_BOUND`` times the steps, or a tenfold looser one saved
+fewer than that factor) needs at least
 ``1 / STABILITY_BOUND`` of it (a looser tolerance cannot take it past its
 stability limit).  A bounded cost is then the range ``floor - wall``.
 
@@ -146,7 +147,8 @@ def floor_of(run: pd.Series, runs: pd.DataFrame) -> float | None:
 
     Fixed step: the nearest coarser step that was unstable or failed, ``dt / dt_failed``.
     Adaptive: when a tenfold tighter tolerance than ``run``'s added fewer than
-    ``STABILITY_BOUND`` times its steps, ``1 / STABILITY_BOUND``.
+    ``STABILITY_BOUND`` times its steps, or a tenfold looser one (that ran) took more than
+    ``1 / STABILITY_BOUND`` of them, ``1 / STABILITY_BOUND``.
     """
     from vibench._report import floats
 
@@ -167,10 +169,14 @@ def floor_of(run: pd.Series, runs: pd.DataFrame) -> float | None:
         return float(mine_dt / coarser[nearest])
     steps = floats(runs, "num_steps")
     tighter = steps[status.eq("ok") & np.isclose(rtol, mine_rtol / 10, rtol=1e-6)]
+    looser = steps[status.eq("ok") & np.isclose(rtol, mine_rtol * 10, rtol=1e-6)]
     mine_steps = mine("num_steps")
-    if tighter.empty or not mine_steps > 0 or not tighter.iloc[0] < STABILITY_BOUND * mine_steps:
+    if not mine_steps > 0:
         return None
-    return 1.0 / STABILITY_BOUND
+    # a tenfold tighter tolerance added few steps, or a tenfold looser one saved few
+    bound = ((not tighter.empty and tighter.iloc[0] < STABILITY_BOUND * mine_steps)
+             or (not looser.empty and looser.iloc[0] > mine_steps / STABILITY_BOUND))
+    return 1.0 / STABILITY_BOUND if bound else None
 
 
 def costs(rows: pd.DataFrame, col: str, target: float) -> pd.DataFrame:

@@ -237,11 +237,18 @@ class Asynchronous(AbstractStudy):
         for e in table:
             if e["target"] != "0.001":
                 continue
-            parts.append(f"contrast {e['contrast']}, {e['axis']} error 1e-3: "
-                         f"`{AVI}` {e[AVI]}, {e['avi / vi']} of `{UNIFORM}`'s time "
-                         f"(element updates alone predict {e['expected (element updates)']}), "
-                         f"{e['avi / RK']} of the cheapest Runge-Kutta run's "
-                         f"({e['cheapest Runge-Kutta']})")
+            if e[AVI] == "—" or e[AVI] == "not reached":
+                parts.append(f"contrast {e['contrast']}, {e['axis']} error 1e-3: `{AVI}` "
+                             "did not reach it within its ladder")
+                continue
+            uniform = (f"{e['avi / vi']} of `{UNIFORM}`'s time" if e["avi / vi"] != "—"
+                       else f"`{UNIFORM}` did not reach it within its ladder")
+            rk = (f"{e['avi / RK']} of the cheapest Runge-Kutta run's "
+                  f"({e['cheapest Runge-Kutta']})" if e["avi / RK"] != "—"
+                  else "no Runge-Kutta run reached it")
+            parts.append(f"contrast {e['contrast']}, {e['axis']} error 1e-3: `{AVI}` "
+                         f"{e[AVI]}, {uniform} (element updates alone predict "
+                         f"{e['expected (element updates)']}), {rk}")
         if not parts:
             return []
         return [Para("Asynchronous steps (the `asynchronous` study, graded rod at 32 nodes, "
