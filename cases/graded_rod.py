@@ -56,9 +56,10 @@ class GradedRodCase(AbstractCase):
     #: the smoke runs (and the conservation checks, at the defaults) on three nodes: the
     #: second of the two segments stiff
     smoke: ClassVar[dict] = {"nodes": 3, "params": convergence["params"]}
-    #: the orders of the schemes that also run free-rod-2d are measured there in the default
-    #: test session; here, spacetime-avi's among them, with ``nox -s verify``
-    slow_checks: ClassVar[frozenset[str]] = frozenset({"temporal_order"})
+    #: the schemes that also run free-rod-2d (the same model but for the stiff region) pass
+    #: every check there in the default test session; here, spacetime-avi among them, with
+    #: ``nox -s verify`` (tests/test_avi.py checks spacetime-avi in the default session)
+    slow_checks: ClassVar[frozenset[str]] = frozenset({"row", "temporal_order", "conservation"})
     diagnostics: ClassVar[frozenset[str]] = frozenset({"energy", "momentum"})
 
     def make_model(self):

@@ -4,8 +4,9 @@ What the scheme claims, each checked against something that could fail: the
 level rule; the event sequence in time order (against a plain loop over the
 events, written apart from the compiled schedule); the coincidence with
 ``spacetime-vi`` where every level is 1; exact momentum maps over 10^4 macro
-steps.  Its observed order in the macro step is the conformance suite's
-(``nox -s verify``: the graded rod's order checks are marked slow).
+steps.  The conformance suite's checks on the graded rod (a well-formed row
+without recompiling, the observed order in the macro step, bounded energy and
+exact momenta) run with ``nox -s verify`` (the case marks them slow).
 """
 
 import numpy as np
