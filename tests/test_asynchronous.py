@@ -56,24 +56,32 @@ class _Scheme:
 
 
 @pytest.mark.parametrize("rows, rungs", [
-    # unstable rungs go on; the first rung over the wall cap is the last
-    ([("unstable", 0.01, None), ("ok", 0.5, 1e-2), ("ok", 2.0, 1e-3), ("ok", 4.0, 1e-5)], 3),
+    # unstable rungs go on; the first rung over the work cap is the last
+    ([("unstable", None, None, 1.0), ("ok", 1e-2, None, 1.0), ("ok", 1e-3, None, 4.0),
+      ("ok", 1e-3, None, 8.0), ("ok", 1e-5, None, 1.0)], 4),
+    # the element updates of the asynchronous scheme count as its work
+    ([("ok", 1e-2, 20.0, None), ("ok", 1e-3, 20.0, None), ("ok", 1e-3, 20.0, None)], 3),
     # below every gain target on both axes: no finer rung is needed
-    ([("ok", 0.1, 1e-2), ("ok", 0.2, 5e-5)], 2),
+    ([("ok", 1e-2, None, 1.0), ("ok", 5e-5, None, 1.0)], 2),
 ])
-def test_fixed_ladder_stops_at_the_wall_cap_or_below_the_targets(rows, rungs):
+def test_fixed_ladder_stops_at_the_work_cap_or_below_the_targets(rows, rungs):
     plan = make_plan()
     seen = []
 
     def run(cells):
         (cell,) = cells
-        status, wall, err = rows[len(seen)]
+        status, err, updates, newton = rows[len(seen)]
         seen.append(cell.dt)
-        return [{"status": status, "wall_time_s": wall, "energy_error": err,
-                 "error_vs_reference": err}]
+        return [{"status": status, "energy_error": err, "error_vs_reference": err,
+                 "num_steps": cell.steps, "newton_iterations": newton,
+                 "rhs_evals": None if updates is None else updates * cell.steps}]
 
     run_to_end(asy.fixed_ladder(plan, "asynchronous", _Scheme(), asy._params(10.0)), run)
     assert seen == list(asy.DTS[:rungs])
+    steps = [round(asy.T_FINAL / dt) for dt in seen]
+    assert all(asy.work({"num_steps": n, "newton_iterations": r[3],
+                         "rhs_evals": None if r[2] is None else r[2] * n}, n) <= asy.WORK_CAP
+               for n, r in zip(steps[:-1], rows, strict=False))
 
 
 def _row(scheme, family, dt, wall, energy, config, steps, contrast=10.0, status="ok"):

@@ -9,8 +9,11 @@ symplectic Euler (first order; on this separable model it takes
 ``spacetime-vi``'s configurations, tests/test_equivalence.py), which the full
 grid adds.  The fixed-step schemes go down the ladder ``DTS``
 (a search per scheme: a rung past its stability limit is a row that says so,
-and a scheme stops after the first rung that took more than ``WALL_CAP`` of
-wall time or that is below every gain target on both axes), the adaptive ones down
+and a scheme stops after the first rung whose work is more than ``WORK_CAP`` or
+that is below every gain target on both axes; the work is the steps times the Newton
+iterations per step, or times the element updates per step in units of the whole
+rod: counted, not timed, so that the grid does not depend on how fast a run
+happened to be), the adaptive ones down
 the tolerance ladder of the ``long-time`` study.  The report gives each
 setup's work-precision chart and equal-accuracy table, and a table of what
 the asynchronous steps save: ``spacetime-avi`` against ``spacetime-vi`` at the
@@ -63,8 +66,8 @@ DEFAULT_CONTRASTS = (100.0,)
 DTS = (8e-4, 4e-4, 2e-4, 1e-4, 5e-5, 2.5e-5, 1.25e-5)
 #: five periods of the lowest bending mode, a whole number of the largest step
 T_FINAL = round(5 * LOWEST_PERIOD / DTS[0]) * DTS[0]
-#: a fixed-step ladder stops after the first rung that took longer than this (s)
-WALL_CAP = 1.0
+#: a fixed-step ladder stops after the first rung of more work than this (``work``)
+WORK_CAP = 100_000
 #: the equal-accuracy targets of the gain table (the rungs reach them on both axes)
 GAIN_TARGETS = (1e-2, 1e-3, 1e-4)
 AXES = (("energy_error", "energy"), ("error_vs_reference", "configuration"))
@@ -103,6 +106,16 @@ def _contrast(rows: pd.DataFrame) -> pd.Series:
         else pd.Series(math.nan, rows.index)
 
 
+def work(row: dict, steps: int) -> float:
+    """A run's work in whole-rod steps: its steps (those taken, else planned) times its
+    Newton iterations per step (an implicit step) or its element updates per step over
+    the segments (``rhs_evals`` of ``spacetime-avi``), whichever the row counts."""
+    taken = row.get("num_steps") or steps
+    per = max(1.0, row.get("newton_iterations") or 1.0,
+              (row.get("rhs_evals") or 0.0) / max(taken, 1))
+    return taken * per
+
+
 def fixed_ladder(plan: Plan, study: str, scheme, params, dts=DTS, t_final=T_FINAL):
     """A search down ``dts`` for one fixed-step scheme (module docstring)."""
     inst = plan.case(CASE, NODES, params)
@@ -113,10 +126,10 @@ def fixed_ladder(plan: Plan, study: str, scheme, params, dts=DTS, t_final=T_FINA
             return
         (row,) = yield [Cell(CASE, scheme.name, nodes=NODES, dt=dt, steps=steps, params=params,
                              reference=True, frames=FRAMES, study=study)]
+        if work(row, steps) > WORK_CAP:
+            return
         if row.get("status") != "ok":
             continue  # past its stability limit (or a resonance): the next rung may hold
-        if (row.get("wall_time_s") or 0.0) > WALL_CAP:
-            return
         if all((row.get(col) or math.inf) < low for col, _ in AXES):
             return
 
