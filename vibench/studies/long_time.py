@@ -69,7 +69,12 @@ EQUIVALENCE_NOTE = (
     "the momentum p0 - dt/2 dL/dq(q0), `symplectic-euler` takes `spacetime-vi`'s "
     "configurations to 1e-12 (tests/test_equivalence.py), so its first order and "
     "larger energy error on the rods are those of its start-up and staggered momentum. "
-    "On the tubes (the fluid's gyroscopic term) they are different schemes.")
+    "On the tubes (the fluid's gyroscopic term) they are different schemes. "
+    "`spacetime-avi` with every element at level 1 (a uniform rod, or `graded-rod` at "
+    "contrast 1) is Stoermer-Verlet, which is what `spacetime-vi` is on a separable "
+    "model: the two take the same configurations to 1e-15 (tests/test_avi.py); on the "
+    "graded rod its stiff elements step 4 or 10 times per macro step and it is a "
+    "different scheme.")
 PEER_ENERGY_NOTE = (
     "The energy of `{peer}` is that of its own discretization (its own rod energy, "
     "not the model's; see the scheme's docstring), so its energy error measures its "
