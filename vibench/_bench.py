@@ -82,8 +82,8 @@ def _batch_key(cell: Cell) -> tuple:
 
 def _cost(cells: list[Cell]) -> float:
     """A rough size of a batch, to start the longest first.  A timing study's reference (a
-    Dopri8 solve at rtol 1e-12 to its horizon, 5 to 40 s) counts as the costliest, so that
-    none is left for the end of the phase."""
+    Dopri8 solve at rtol 1e-12 to its horizon, 5 to 40 s) counts as the costliest batch (the
+    searches' rounds still start before any batch)."""
     if any(c.task == "reference" for c in cells):
         return math.inf
     return sum((c.steps or 10_000) * (c.nodes or 16) * max(c.repeats, 1) for c in cells)

@@ -943,11 +943,9 @@ def resonance_chart(pts: pd.DataFrame, title: str | None = None) -> Figure:
                        marker="^", s=36, zorder=4)
         ax.set_yscale("log")
         ax.set_ylabel("max relative energy error")
-    if not pts.empty:
-        ax = left
-        lo, hi = ax.get_xlim()
-        for n in range(1, int(hi) + 1):
-            ax.axvline(n, color="0.7", lw=0.8, ls=":")
+    if not pts.empty:  # the resonances' expected places: whole stiff half-periods
+        for n in range(1, int(left.get_xlim()[1]) + 1):
+            left.axvline(n, color="0.7", lw=0.8, ls=":")
     left.scatter([], [], color="tab:red", s=30, label="resonant")
     left.scatter([], [], facecolors="none", edgecolors="0.3", marker="^", s=36,
                  label="diverged (drawn at the top)")

@@ -337,8 +337,8 @@ class Resonance(AbstractStudy):
         return [Image("graded-rod-resonance", title, plots.resonance_chart(pts, title)),
                 Para("Left: the largest relative energy error over the run against the "
                      "macro step in half-periods of the stiffest element (`dt omega_stiff / "
-                     "pi`), one ladder per contrast up to the soft elements' limit (the top "
-                     "axis of each point is its fraction of that limit); right: against the "
+                     "pi`), one ladder per contrast up to 0.95 of the soft elements' limit (the "
+                     "table gives each run's fraction of it, `soft_fraction`); right: against the "
                      "step ratio `k` (contrast `k^2`) at half the soft limit. Hollow markers "
                      f"at the top: runs that diverged. Filled red: resonant (error above "
                      f"{RESONANT:g} times the ladder's dt^2 trend, or diverged). " + found),
