@@ -1,4 +1,5 @@
-"""Every command a developer or CI runs: ``nox -s tests`` (default), bench, report, lint, docs."""
+"""Every command a developer or CI runs: ``nox -s tests`` (default), bench, speed, report,
+lint, docs."""
 
 import glob
 import os
@@ -72,29 +73,33 @@ def peer(session):
                 "-k", "test_peer or pyelastica", *session.posargs, env=ENV | ONE_THREAD)
 
 
-#: ``nox -s bench -- --compare`` fails when a benchmark's best time (the least
+@nox.session
+def bench(session):
+    """The default benchmark on two workers: table, provenance and report under
+    reports/bench/ (arguments go to ``vibench bench``)."""
+    # the peer code (pyelastica) is an optional plug-in: installed for the bench only
+    install(session, "-e", ".[peer]")
+    session.run("vibench", "bench", "--jobs", "2", *session.posargs, env=ENV)
+
+
+#: ``nox -s speed -- --compare`` fails when a benchmark's best time (the least
 #: noisy statistic on a shared machine) is this much slower than the stored run
 COMPARE_FAIL = "min:25%"
 
 
 @nox.session
-def bench(session):
-    """The default benchmark on two workers (table, provenance, report under reports/bench/),
-    then the speed benchmarks, saved under reports/benchmarks/.  ``-- --compare``: compare
-    them with the previous stored run and fail on a regression beyond ``COMPARE_FAIL``;
-    other arguments go to ``vibench bench``."""
-    compare = "--compare" in session.posargs
-    args = [a for a in session.posargs if a != "--compare"]
-    # the peer code (pyelastica) is an optional plug-in: installed for the bench only
-    install(session, "-e", ".[test,peer]")
-    session.run("vibench", "bench", "--jobs", "2", *args, env=ENV)
+def speed(session):
+    """The speed benchmarks of the compiled step loops (pytest-benchmark), saved under
+    reports/benchmarks/.  ``-- --compare``: compare them with the previous stored run and
+    fail on a regression beyond ``COMPARE_FAIL``."""
+    install(session, "-e", ".[test]")
     speed = ["pytest", "tests/benchmarks", "-m", "speed", "-p", "no:cacheprovider",
              "--benchmark-storage=file://reports/benchmarks", "--benchmark-autosave",
              "--benchmark-json=reports/benchmarks/latest.json", "--benchmark-columns=min,mean,max"]
     stored = sorted(glob.glob(os.path.join(HERE, "reports", "benchmarks", "*", "*.json")))
-    if compare and stored:
+    if "--compare" in session.posargs and stored:
         speed += ["--benchmark-compare", f"--benchmark-compare-fail={COMPARE_FAIL}"]
-    elif compare:
+    elif "--compare" in session.posargs:
         session.log("no stored benchmark run to compare with: this run becomes the first")
     session.run(*speed, env=ENV)
 

@@ -74,18 +74,33 @@ _LEVELS: dict[tuple, np.ndarray] = {}
 RATIO_SLACK = 1e-9
 
 
+#: the compiled segment Hessians, one per mesh (the parameters are traced)
+_HESSIANS: dict[tuple, object] = {}
+
+
+def _segment_hessians(model: SegmentedModel):
+    key = (type(model).__name__, model.static_key())
+    if key not in _HESSIANS:
+        d = model.dof_per_node
+
+        def hessians(pairs, seg, prm):
+            def energy(x, e):
+                return model.segment_energy(x[None, :d], x[None, d:], prm, e[None])[0]
+
+            return jax.vmap(jax.hessian(energy))(pairs, seg)
+
+        _HESSIANS[key] = jax.jit(hessians)
+    return _HESSIANS[key]
+
+
 def element_frequencies(model: SegmentedModel, prm) -> np.ndarray:
     """``omega_e`` of every segment: its stiffness at the stress-free configuration over its
     share of its nodes' masses (Irons' element eigenvalue bound)."""
     n, d = model.nodes, model.dof_per_node
     seg = np.arange(n - 1)
     q = jnp.asarray(model.reference_configuration(prm)).reshape(n, d)
-
-    def energy(x, e):
-        return model.segment_energy(x[None, :d], x[None, d:], prm, e[None])[0]
-
-    hess = jax.jit(jax.vmap(jax.hessian(energy)))(
-        jnp.concatenate([q[:-1], q[1:]], axis=1), jnp.asarray(seg))
+    hess = _segment_hessians(model)(jnp.concatenate([q[:-1], q[1:]], axis=1),
+                                    jnp.asarray(seg), {k: jnp.asarray(v) for k, v in prm.items()})
     count = np.bincount(np.concatenate([seg, seg + 1]), minlength=n)
     mass = np.asarray(model.mass_diagonal(prm)).reshape(n, d) / count[:, None]
     share = np.concatenate([mass[:-1], mass[1:]], axis=1)  # (segments, 2 d)

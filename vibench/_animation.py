@@ -81,6 +81,19 @@ def whirl_gif(hist: pd.DataFrame, path: str | Path, title: str) -> bool:
         (trail,) = ax.plot([], [], [], color=color, lw=0.8, alpha=0.5)
         artists.append((line, shadow, trail))
     stamp = fig.suptitle(title)
+    # the constrained layout of the first frame, kept for all: the artists change, the
+    # axes do not (a layout per frame took half the GIF's time)
+    draw_frame = _drawer(panels, artists, times, floor, stamp, title)
+    draw_frame(0)
+    fig.draw_without_rendering()
+    fig.set_layout_engine("none")
+    anim = animation.FuncAnimation(fig, draw_frame, frames=len(times), blit=False)
+    anim.save(str(path), writer=animation.PillowWriter(fps=FPS), dpi=DPI)
+    return True
+
+
+def _drawer(panels, artists, times, floor, stamp, title):
+    """The frame function: frame ``k`` puts every panel at the instant ``times[k]``."""
 
     def draw(k: int):
         now = times[k]
@@ -94,6 +107,4 @@ def whirl_gif(hist: pd.DataFrame, path: str | Path, title: str) -> bool:
         stamp.set_text(f"{title}, t = {now:.2f}")
         return []
 
-    anim = animation.FuncAnimation(fig, draw, frames=len(times), blit=False)
-    anim.save(str(path), writer=animation.PillowWriter(fps=FPS), dpi=DPI)
-    return True
+    return draw

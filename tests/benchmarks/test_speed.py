@@ -1,7 +1,7 @@
 """Speed benchmarks of the compiled step loops (pytest-benchmark).
 
-Run by ``nox -s bench`` (``-m speed``; the test session leaves them out), which
-saves each run under ``reports/benchmarks/`` and, with ``nox -s bench --
+Run by ``nox -s speed`` (``-m speed``; the test session leaves them out), which
+saves each run under ``reports/benchmarks/`` and, with ``nox -s speed --
 --compare``, compares with the previous stored run and fails on a regression
 beyond the threshold stated in ``noxfile.py``.  Each benchmark times
 ``steps`` steps of one scheme on one case after a warm-up call, so compilation
