@@ -45,6 +45,7 @@ from vibench._interfaces import BadInput
 from vibench._results import ResultStore, _from_json, cell_id
 from vibench._runner import Cell, code_version
 from vibench._study import AbstractStudy, Plan, check_names
+from vibench._worker import memory_bound_mb, peak_mb
 
 
 def _log(text: str) -> None:
@@ -108,6 +109,10 @@ class Tally:
     run_s: float = 0.0
     #: compile time of the warm runs (their rows are dropped)
     warm_s: float = 0.0
+    #: per worker process (pid): its peak resident memory (MB) and how many times it
+    #: dropped its compiled executables at the memory bound (``vibench._worker``)
+    worker_peak_mb: dict = dataclasses.field(default_factory=dict)
+    releases: int = 0
 
 
 class _Engine:
@@ -214,6 +219,11 @@ class _Engine:
 
     def _store(self, cell: Cell, res: dict) -> None:
         row, text = res["row"], res.get("history")
+        worker = res.get("worker")
+        if worker:
+            peaks = self.tally.worker_peak_mb
+            peaks[worker["pid"]] = max(peaks.get(worker["pid"], 0.0), worker["peak_mb"])
+            self.tally.releases += bool(worker["released"])
         cid = row["cell_id"]
         if cell.task == "reference":  # solved ahead for a timing study: kept on disk only
             self.log(f"[ref] {cell.study:14s} {cell.case:18s} reference to t = {cell.dt:g} "
@@ -376,6 +386,10 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
     extra = {"grid": grid_name(quick, full),
              "bench": {"executor": executor.name, "workers": executor.width,
                        "warm_compile_s": round(tally.warm_s, 1),
+                       "worker_peak_mb": max(tally.worker_peak_mb.values(), default=None),
+                       "driver_peak_mb": round(peak_mb(), 1),
+                       "worker_memory_bound_mb": memory_bound_mb(),
+                       "worker_releases": tally.releases,
                        **{k: round(v, 1) for k, v in phases.items()}}}
     store.write_views(extra)
     if report:

@@ -5,13 +5,63 @@ process-pool or Dask worker.  A batch is a list of cells that share compiled
 executables (same case, scheme and node count), so each is compiled once in
 the worker that runs it.  Every row is stamped with the version of the code
 that made it and the worker's environment.
+
+Memory: every result carries the worker's resident memory after its batch and
+the peak so far (``worker``); a worker whose resident memory is above
+``memory_bound_mb()`` after a batch drops what it keeps compiled (the
+executables of ``vibench._compiled``, the linear theory's, JAX's own jit
+caches), so that it starts its next batch from what the persistent compilation
+cache reloads rather than keeping hundreds of executables mapped.  The bound
+is soft: one batch may exceed it while it runs.
 """
 
 from __future__ import annotations
 
+import gc
 import json
 import os
+import resource
 from typing import Any
+
+#: the default bound (MB) on a worker's resident memory between batches;
+#: ``VIBENCH_WORKER_MEMORY_MB`` overrides it (0: no bound)
+MEMORY_BOUND_MB = 1500
+
+
+def memory_bound_mb() -> float:
+    text = os.environ.get("VIBENCH_WORKER_MEMORY_MB")
+    return float(text) if text else float(MEMORY_BOUND_MB)
+
+
+def resident_mb() -> float:
+    """This process's resident memory now (Linux ``/proc``; its peak elsewhere)."""
+    try:
+        with open("/proc/self/statm") as f:
+            pages = int(f.read().split()[1])
+        return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return peak_mb()
+
+
+def peak_mb() -> float:
+    """This process's peak resident memory so far (``ru_maxrss``: KB on Linux)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def release() -> None:
+    """Drop every executable this process keeps compiled (they reload from the persistent
+    cache when next asked for)."""
+    import jax
+
+    from vibench import _compiled, _runner, _stability
+
+    _compiled._CACHE.clear()
+    _compiled._JITTED.clear()
+    _runner._INVARIANTS.clear()
+    _stability._COMPILED.clear()
+    _stability._LINEAR.clear()
+    jax.clear_caches()
+    gc.collect()
 
 
 def configure() -> None:
@@ -46,4 +96,11 @@ def run_batch(payload: str) -> str:
     configure()
     from vibench._results import _dumps
 
-    return _dumps([execute(c) for c in json.loads(payload)])
+    results = [execute(c) for c in json.loads(payload)]
+    before, bound = resident_mb(), memory_bound_mb()
+    released = bool(bound) and before > bound
+    if released:
+        release()
+    worker = {"pid": os.getpid(), "peak_mb": round(peak_mb(), 1),
+              "resident_mb": round(before, 1), "released": released}
+    return _dumps([{**r, "worker": worker} for r in results])
