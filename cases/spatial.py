@@ -319,6 +319,10 @@ class FluidRing(AbstractCase):
     default_dt: ClassVar[float] = 2.5e-4
     default_steps: ClassVar[int] = 10_000
     smoke: ClassVar[dict] = {"nodes": 6, "params": {}}
+    #: its energy check (22 000 steps of every symplectic scheme on SE(3) with labels,
+    #: about 45 s of the test session) runs with ``nox -s verify``; the default session
+    #: keeps a 10 000-step run of spacetime-vi's invariants (tests/test_spatial.py)
+    slow_checks: ClassVar[frozenset[str]] = frozenset({"conservation"})
     diagnostics: ClassVar[frozenset[str]] = frozenset({"energy", "momentum", "volume"})
 
     def make_model(self):

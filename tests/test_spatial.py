@@ -110,6 +110,7 @@ def test_in_plane_data_stay_in_plane_on_the_3d_model():
 
 
 @HOSE
+@pytest.mark.slow  # an SE(3) linearization at the case's 16 nodes, about 17 s: nox -s verify
 def test_garden_hose_default_flow_is_1_2_times_its_critical_speed():
     st = make_case("garden-hose-3d", None, {}).stability()
     assert st["kind"] == "flutter" and st["growth_rate"] > 0

@@ -25,7 +25,10 @@ def test_the_triple_jump_satisfies_the_order_four_conditions():
     assert g[0] == g[2] and g[1] < 0  # symmetric, so order 4 (not only 3)
 
 
-@pytest.mark.parametrize("case", ["free-rod-2d", "cantilever-flutter"])
+@pytest.mark.parametrize("case", [
+    "free-rod-2d",
+    # forces and volume constraints in every sub-step; about 10 s: nox -s verify
+    pytest.param("cantilever-flutter", marks=pytest.mark.slow)])
 def test_a_step_is_three_trapezoidal_steps_of_the_jump_fractions(case):
     """The compiled composition equals ``spacetime-vi``'s step taken at g1 dt, g2 dt, g1 dt
     one after the other (each solve to round-off, so the two agree to round-off)."""

@@ -198,13 +198,12 @@ def parametrize_with_checks(schemes: Iterable[str] | None = None,
     """A pytest ``parametrize`` mark over ``checks(...)``: the test receives one ``check``.
 
     A check that ends in ``KnownDeviation`` becomes an expected failure, one a case
-    declares slow (``AbstractCase.slow_checks``) is marked ``slow``; each scheme's
-    checks on a case share an xdist group (``--dist loadgroup``), so its executable
-    on the case's smoke setup (``CHECK_FRAMES``) compiles once for all three.  A case's
-    reference and invariants, compiled on each worker that runs the case, load
-    from the persistent compilation cache after the first: one group per case
-    made an SE(3) case's checks of every scheme (two to three minutes) one
-    indivisible task.
+    declares slow (``AbstractCase.slow_checks``) is marked ``slow``; each
+    case's checks share an xdist group (``--dist loadgroup``), so a case's
+    reference, invariants and linear theory compile once per worker, and the
+    other tests of a case (marked with its group) reuse its schemes' executables.
+    (One group per scheme and case measured no faster: those tests then compiled
+    their executables beside the conformance checks' on the other worker.)
     """
     import pytest
 
@@ -212,8 +211,7 @@ def parametrize_with_checks(schemes: Iterable[str] | None = None,
 
     def marks(c: Check) -> list:
         slow = c.name in _registry.case_class(c.case).slow_checks
-        return [pytest.mark.xdist_group(f"{c.case}:{c.scheme}"),
-                *([pytest.mark.slow] if slow else [])]
+        return [pytest.mark.xdist_group(c.case), *([pytest.mark.slow] if slow else [])]
 
     params = [pytest.param(_xfailing(c), id=c.id, marks=marks(c))
               for c in checks(schemes, cases, names)]
