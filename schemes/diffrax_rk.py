@@ -85,6 +85,7 @@ class DiffraxKvaerno5(DiffraxScheme):
         "(planar models); not the SE(3) cases")
     temporal_order: ClassVar[int] = 5
     implicit: ClassVar[bool] = True
+    unconditionally_stable: ClassVar[bool] = True
     stages: ClassVar[int] = 7
 
     def step_budget(self, case, adaptive=False):

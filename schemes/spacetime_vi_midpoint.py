@@ -34,6 +34,7 @@ class SpacetimeVIMidpoint(VariationalScheme):
         "(2nd order, symplectic, implicit)"
     )
     temporal_order: ClassVar[int] = 2
+    unconditionally_stable: ClassVar[bool] = True
     conserves: ClassVar[frozenset[str]] = frozenset(
         {"linear_momentum", "angular_momentum", "fluid_momentum", "energy_bounded"}
     )

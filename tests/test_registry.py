@@ -59,3 +59,28 @@ def test_broken_plugin_warns_and_hides_nothing_else(monkeypatch):
         loaded = _registry.available("scheme")
     assert SCHEMES <= set(loaded) and "broken" not in loaded
     _registry._load.cache_clear()
+
+
+#: the stiff rod of the long-time study (64 nodes, axial CFL limit h / c = 1.6e-4)
+STIFF = {"EA": 1e4, "GA": 1e4, "stretch": 0.0}
+
+
+def test_a_scheme_declared_unconditionally_stable_steps_six_times_past_the_explicit_limit():
+    """Every scheme that declares ``unconditionally_stable`` runs the stiff rod at dt 1e-3
+    (six times the explicit limit) to the end with its energy held; the trapezoidal
+    scheme, explicit in the strains there, does not."""
+    from vibench._runner import Cell, run_cell
+
+    declared = [s for s in _registry.names("scheme")
+                if getattr(_registry.get("scheme", s), "unconditionally_stable", False)]
+    assert "spacetime-vi-midpoint" in declared
+    for name in [*declared, "spacetime-vi"]:
+        if _registry.scheme(name).unavailable():
+            continue
+        row, _ = run_cell(Cell("free-rod-2d", name, nodes=64, dt=1e-3, steps=300,
+                               params=tuple(sorted(STIFF.items()))))
+        if name in declared:
+            assert row["status"] == "ok", (name, row["reason"])
+            assert row["energy_error"] <= 1e-2, (name, row["energy_error"])
+        else:
+            assert row["status"] != "ok", name

@@ -496,6 +496,11 @@ class AbstractScheme(abc.ABC):
     temporal_order: ClassVar[int]
     symplectic: ClassVar[bool] = False
     implicit: ClassVar[bool] = False
+    #: stable at any step on a linear oscillator (the implicit midpoint rule, an
+    #: A-stable Runge-Kutta method): its step is set by accuracy, not by the stiffest
+    #: frequency (tests/test_registry.py checks it on the stiff rod at six times the
+    #: explicit limit); the whirling hose's ladder, past that limit, takes only these
+    unconditionally_stable: ClassVar[bool] = False
     adaptive: ClassVar[bool] = False
     conserves: ClassVar[frozenset[str]] = frozenset()
     model_kinds: ClassVar[frozenset[str]]

@@ -30,8 +30,8 @@ CASE = "garden-hose-3d"
 #: past the growth to the limit cycle (t ~ 2) by about ten of its periods
 WHIRL_T, WHIRL_DT = 3.0, 1e-4
 WHIRL_FRAMES = 401
-#: the ``scene`` study's ladder on the whirl, (nodes, dt), for the implicit symplectic
-#: variational schemes (the ones that step past the explicit limit, 2e-4 here): the
+#: the ``scene`` study's ladder on the whirl, (nodes, dt), for the unconditionally stable
+#: symplectic variational schemes (the ladder's steps are past the explicit limit, 2e-4 here): the
 #: Richardson limits of the limit cycle over 24, 32, 48 nodes at dt 1e-3 (there its time
 #: error is below 1e-4 relative: measured against spacetime-vi at 1e-4) and candidates at
 #: dt 4e-3.  It stops at 48: at 64 nodes the model's regularization (EA = GA = 1e4, rhoI =
@@ -83,9 +83,10 @@ class Whirl(AbstractStudy):
             and (plan.full or s.family != "variational")]
 
     def searches(self, plan: Plan):
-        """The scene ladder of each implicit symplectic variational scheme: its
-        coarsest-step cell first, and the rest of the ladder where that run is ok (a
-        scheme the step does not suit fails once, not six times)."""
+        """The scene ladder of each unconditionally stable symplectic variational scheme
+        (the ladder's steps are past the explicit limit): its coarsest-step cell first,
+        and the rest of the ladder where that run is ok (a scheme the step does not suit
+        fails once, not six times)."""
         if plan.quick or not plan.has_case(CASE):
             return []
 
@@ -100,7 +101,7 @@ class Whirl(AbstractStudy):
 
         out = []
         for s in plan.supporting(CASE, where=lambda s: s.family == "variational"
-                                 and s.symplectic and s.implicit):
+                                 and s.symplectic and s.unconditionally_stable):
             rungs = [(n, dt) for n, dt in WHIRL_LADDER
                      if s.within_budget(plan.case(CASE, n), int(round(WHIRL_T / dt)))]
             if rungs:
