@@ -14,7 +14,9 @@ executables.
 
 The question is the symplectic schemes' (is their energy error bounded or
 does it drift?), so the default grid runs the second-order ones, on the supported
-pipe.  The full grid (``vibench bench --full``) adds symplectic Euler, the fluid
+pipe.  The full grid (``vibench bench --full``) adds symplectic Euler and
+``spacetime-vi4`` (three trapezoidal steps a step: 68 s over the pipe's 331 000
+steps at dt 2.5e-4, a tenth of the default grid's budget), the fluid
 ring (SE(3): about 70 s of the default grid's 15 minutes in compiles and runs),
 the Runge-Kutta baselines, which cost about 0.5 ms per step on the planar tubes
 and 1.7 ms on the ring (0.05 to 0.25 ms for a variational step), 1 to 5 minutes
@@ -208,9 +210,10 @@ class Horizon(AbstractStudy):
             inst = plan.case(case, NODES, params)
             t_final = PERIODS * _periods(plan, case, params)
             # the default grid: the second-order symplectic schemes (symplectic Euler, of
-            # order one, on the full grid with the baselines)
+            # order one, and the fourth-order composition, three steps a step, on the full
+            # grid with the baselines)
             for s in plan.supporting(case, NODES, params, where=lambda s: plan.full or (
-                    s.symplectic and s.temporal_order >= 2)):
+                    s.symplectic and s.temporal_order == 2)):
                 dts = [dt for dt in DTS if s.within_budget(inst, math.ceil(t_final / dt))]
                 if not dts:
                     continue
