@@ -30,7 +30,8 @@ import numpy as np
 from vibench import Trajectory
 from vibench._compiled import compiled, timed
 from vibench._interfaces import AbstractCase, AbstractModel, AbstractScheme
-from vibench._loops import NOT_FINITE, SOLVE_FAILED, frame_loop, step_measures
+from vibench._jax import jit
+from vibench._loops import NOT_FINITE, SOLVE_FAILED, extremes_init, frame_loop, step_measures
 from vibench._newton import newton_solve
 from vibench._structured import chord_newton, empty_factors
 
@@ -167,22 +168,26 @@ class VariationalScheme(AbstractScheme):
         prm = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in case.model_params().items()}
         q0, v0 = (jnp.asarray(a, dtype=jnp.float64) for a in case.initial_state())
 
-        def run(prm, q0, v0, dt, steps, fold):
+        def run(prm, q0, v0, p0, acc0, dt, steps, fold):
             step, start = self._step(model, prm, dt)
-            state0 = start(q0, model.momentum(q0, v0, prm), v0)
+            state0 = start(q0, p0, v0)
             base = step_measures(model, prm)
 
             def measure(s):  # (q, p, work): the energy at the velocity of (q, p)
                 return base(s[0], model.velocity(s[0], s[1], prm), s[1], s[2])
 
             return frame_loop(step, state0, steps, frames, save=lambda s: s[:3],
-                              measure=measure, fold=fold)
+                              measure=measure, fold=fold, acc0=acc0)
 
         # extremes over every step where the frames are not every step (the loop then
         # evaluates the energy, and its velocity, at each step: a mass-matrix solve on a
-        # tube); traced, so that a ladder of step counts shares one executable
+        # tube); traced, so that a ladder of step counts shares one executable.  The
+        # initial momentum and measures come from one small executable per model shape
+        # (``initial_measures``), shared by every variational scheme: a second copy of
+        # the measures in the step's executable took 17% of its compile on SE(3)
         fold = frames - 1 < steps
-        args = (prm, q0, v0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps),
+        p0, acc0 = initial_measures(model)(q0, v0, prm)
+        args = (prm, q0, v0, p0, acc0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps),
                 jnp.asarray(fold))
         key = (type(self).__name__, model.static_key(), frames)
         exe, compile_s = compiled(key, lambda: run, args)
@@ -205,6 +210,26 @@ class VariationalScheme(AbstractScheme):
             work=None if model.closed else np.asarray(ws),
             extremes=_numpy(extremes) if fold else None,
         )
+
+
+#: ``initial_measures`` compiled, one per model shape
+_INITIAL: dict = {}
+
+
+def initial_measures(model: AbstractModel):
+    """Compiled ``(q0, v0, prm) -> (p0, acc0)``: the momentum of the initial state and the
+    extremes accumulator at it (``vibench._loops.extremes_init``), its measures taken as
+    the step loop takes them (the energy at the velocity of ``(q0, p0)``)."""
+    key = (type(model).__name__, model.static_key())
+    if key not in _INITIAL:
+        def first(q0, v0, prm):
+            p0 = model.momentum(q0, v0, prm)
+            measured = step_measures(model, prm)(q0, model.velocity(q0, p0, prm), p0,
+                                                 jnp.zeros(()))
+            return p0, extremes_init(measured)
+
+        _INITIAL[key] = jit(first)
+    return _INITIAL[key]
 
 
 def _numpy(tree):

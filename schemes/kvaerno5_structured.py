@@ -37,6 +37,7 @@ import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
+from vibench.schemes._variational import initial_measures
 
 from vibench import Trajectory
 from vibench._compiled import compiled, timed
@@ -73,7 +74,7 @@ def solve(case: AbstractCase, dt, steps, frames=201, repeats=1) -> Trajectory:
     # step counts shares one executable)
     fold = frames - 1 < steps
 
-    def run(prm, q0, v0, dt, steps, fold):
+    def run(prm, q0, v0, acc0, dt, steps, fold):
         step = _stepper(model, prm, dt)
         base = step_measures(model, prm)
 
@@ -86,9 +87,13 @@ def solve(case: AbstractCase, dt, steps, frames=201, repeats=1) -> Trajectory:
             return base(q, model.velocity(q, p, prm), p, w)
 
         return frame_loop(step, (q0, v0, jnp.zeros(())), steps, frames, save=save,
-                          measure=measure, fold=fold)
+                          measure=measure, fold=fold, acc0=acc0)
 
-    args = (prm, q0, v0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps), jnp.asarray(fold))
+    # the measures at the initial state from the variational schemes' small executable
+    # (the same measures: the energy at the velocity of (q, p)), not a copy in this one
+    _, acc0 = initial_measures(model)(q0, v0, prm)
+    args = (prm, q0, v0, acc0, jnp.asarray(dt, jnp.float64), jnp.asarray(steps),
+            jnp.asarray(fold))
     exe, compile_s = compiled(("Kvaerno5Structured", model.static_key(), frames),
                               lambda: run, args)
     ((qs, ps, ws), ks, its, bad, code, extremes), wall = timed(exe, args, repeats)

@@ -88,6 +88,7 @@ def frame_loop(
     save: Callable = lambda state: state,
     measure: Callable | None = None,
     fold=True,
+    acc0=None,
 ):
     """Advance ``state0`` by ``steps`` calls of ``step``.
 
@@ -98,8 +99,10 @@ def frame_loop(
     none), the failure code and the extremes over every step (``extremes_out``;
     None without ``measure``, a function of the saved part as ``step_measures``'s
     result of it; ``fold``, traced, switches the accumulation off where the frames are
-    every step, without another executable).  Only the saved part is tested for
-    finiteness.
+    every step, without another executable; ``acc0``: the accumulator at the initial
+    state, ``extremes_init`` of its measures, where the caller has it from elsewhere,
+    so that the executable holds no second copy of ``measure``).  Only the saved part
+    is tested for finiteness.
     """
     fold_in = measure is not None
 
@@ -125,7 +128,8 @@ def frame_loop(
         carry = jax.lax.while_loop(cond, body, carry)
         return carry, (save(carry[0]), carry[1])
 
-    acc = extremes_init(measure(save(state0))) if fold_in else None
+    acc = None if not fold_in else acc0 if acc0 is not None else extremes_init(
+        measure(save(state0)))
     init = (state0, jnp.asarray(0), jnp.zeros(2, int), jnp.asarray(-1), jnp.asarray(OK), acc)
     (_, _, its, bad, code, acc), (saved, ks) = jax.lax.scan(advance, init, jnp.arange(frames))
     return saved, ks, its, bad, code, None if acc is None else extremes_out(acc)

@@ -54,8 +54,10 @@ def release() -> None:
     import jax
 
     from vibench import _compiled, _runner, _stability
+    from vibench.schemes import _variational
 
     _compiled._CACHE.clear()
+    _variational._INITIAL.clear()
     _compiled._JITTED.clear()
     _runner._INVARIANTS.clear()
     _stability._COMPILED.clear()
