@@ -8,11 +8,12 @@ that made it and the worker's environment.
 
 Memory: every result carries the worker's resident memory after its batch and
 the peak so far (``worker``); a worker whose resident memory is above
-``memory_bound_mb()`` after a batch drops what it keeps compiled (the
-executables of ``vibench._compiled``, the linear theory's, JAX's own jit
-caches), so that it starts its next batch from what the persistent compilation
-cache reloads rather than keeping hundreds of executables mapped.  The bound
-is soft: one batch may exceed it while it runs.
+``memory_bound_mb()`` (none unless ``VIBENCH_WORKER_MEMORY_MB`` sets one) after a
+batch drops what it keeps compiled (the executables of ``vibench._compiled``,
+the linear theory's, JAX's own jit caches), so that it starts its next batch
+from what the persistent compilation cache reloads.  The bound is soft: one
+batch may exceed it while it runs, and freed memory need not return to the
+system (see ``MEMORY_BOUND_MB``).
 """
 
 from __future__ import annotations
@@ -23,9 +24,12 @@ import os
 import resource
 from typing import Any
 
-#: the default bound (MB) on a worker's resident memory between batches;
-#: ``VIBENCH_WORKER_MEMORY_MB`` overrides it (0: no bound)
-MEMORY_BOUND_MB = 1500
+#: the default bound (MB) on a worker's resident memory between batches (0: none);
+#: ``VIBENCH_WORKER_MEMORY_MB`` sets one.  Off by default: on the default grid from a
+#: fresh clone a bound of 1500 MB made the workers drop their executables after 543
+#: batches while their peak stayed at 3180 MB (the allocator keeps what it freed), and
+#: the jitted helpers retraced after each drop took the bench from about 16 to 17:19
+MEMORY_BOUND_MB = 0
 
 
 def memory_bound_mb() -> float:
