@@ -571,33 +571,42 @@ def test_stiffness_table_has_each_scheme_and_the_two_limits():
     assert table.iloc[0, 1] == 2e-4
 
 
-def _drive(search, statuses, steps):
+def _drive(search, statuses, steps, errors=None):
     """Run a search generator on scripted rows; return the tolerances it asked for."""
     asked = []
+    errors = errors or [None] * len(steps)
     try:
         (cell,) = next(search)
-        for status, taken in zip(statuses, steps, strict=False):
+        for status, taken, err in zip(statuses, steps, errors, strict=False):
             asked.append(cell.rtol)
-            (cell,) = search.send([{"status": status, "num_steps": taken}])
+            (cell,) = search.send([{"status": status, "num_steps": taken,
+                                    "energy_error": err}])
     except StopIteration:
         pass
     return asked
 
 
-@pytest.mark.parametrize(("statuses", "steps", "expect"), [
+@pytest.mark.parametrize(("statuses", "steps", "errors", "expect"), [
     # a diverged loose rung goes on; the first accurate rungs, then stability-bound: stop
-    (["unstable", "ok", "ok", "ok"], [90_000, 100_000, 110_000, 120_000], [1e-3, 1e-4, 1e-5]),
+    (["unstable", "ok", "ok", "ok"], [90_000, 100_000, 110_000, 120_000], None,
+     [1e-3, 1e-4, 1e-5]),
+    # stability-bound rungs that still cut the error at least twofold go on (Dopri8 on
+    # the stiff rod: 10 019 -> 10 073 steps, energy error 5.2e-2 -> 3.3e-4), and stop
+    # where one does not
+    (["ok"] * 5, [10_000, 10_050, 10_100, 10_150, 10_200], [5e-2, 3e-4, 1e-4, 9e-5, 8e-5],
+     [1e-3, 1e-4, 1e-5, 1e-6]),
     # a rung at the step cap ends the search: tighter tolerances take more steps
-    (["failed", "ok"], [40_000, 10_000], [1e-3]),
+    (["failed", "ok"], [40_000, 10_000], None, [1e-3]),
     # accurate rungs whose steps grow with the tolerance run down the ladder
-    (["ok"] * 6, [1000, 2000, 4000, 8000, 16000, 32000], [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8]),
+    (["ok"] * 6, [1000, 2000, 4000, 8000, 16000, 32000], None,
+     [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8]),
 ])
 def test_the_tolerance_search_passes_a_diverged_rung_and_stops_at_the_cap(statuses, steps,
-                                                                          expect):
+                                                                          errors, expect):
     from vibench._bench import make_plan
     from vibench.studies.long_time import TOLERANCES, tolerances
 
     plan = make_plan(quick=False, schemes=["diffrax-tsit5"])
     (search,) = tolerances(plan, "long-time", "free-rod-2d", 16, (), 1.0, TOLERANCES,
                            max_steps=10**7, min_steps=100)
-    assert _drive(search, statuses, steps) == expect
+    assert _drive(search, statuses, steps, errors) == expect

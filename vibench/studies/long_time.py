@@ -48,13 +48,20 @@ STIFF64_T = round(10 * LOWEST_PERIOD / STIFF64_DTS[0]) * STIFF64_DTS[0]
 CANTILEVER_FACTOR, CANTILEVER_T = 0.8, 2.0
 CANTILEVER_DTS = (4e-3, 1e-3, 2.5e-4, 1e-4)
 #: loose to tight, from above the verdicts' loosest target (1e-3) so that each front can
-#: bracket it; a search stops where tightening no longer adds steps (stability-bound)
+#: bracket it; a search stops where tightening no longer adds steps nor accuracy
 TOLERANCES = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
 #: the initial step of the adaptive runs
 ADAPTIVE_DT0 = 1e-4
 #: a tenfold tighter tolerance that adds fewer steps than this factor: the run is
 #: stability-bound (its step is set by the stiff modes), and tighter rungs cost the same
 STABILITY_BOUND = verdict.STABILITY_BOUND
+#: a stability-bound rung still goes on to the next where it made any error axis at
+#: least this many times smaller than its predecessor: at the same step count the
+#: controller's steps still follow the tolerance (Dopri8 on the stiff 64-node rod:
+#: rtol 1e-3 -> 1e-4 took 10 019 -> 10 073 steps, its energy error 5.2e-2 -> 3.3e-4)
+STILL_IMPROVING = 2.0
+#: the error axes that decide whether a rung improved on its predecessor
+ERROR_AXES = ("energy_error", "energy_balance_error", "error_vs_reference")
 #: an adaptive run takes at most this many times the steps of the finest fixed rung
 #: (the same budget for both kinds of run)
 ADAPTIVE_FACTOR = 2
@@ -209,6 +216,17 @@ def every_step(steps: int, case, frames: int, scheme) -> int:
     return every if every == choose_frames(steps, case.model.n_dof) else frames
 
 
+def _improved(row: dict, previous: dict) -> bool:
+    """Whether ``row`` made any error axis ``STILL_IMPROVING`` times smaller than
+    ``previous`` did (an axis either lacks counts as no improvement)."""
+    for key in ERROR_AXES:
+        now, before = row.get(key), previous.get(key)
+        if (now is not None and before is not None and math.isfinite(now)
+                and math.isfinite(before) and now * STILL_IMPROVING <= before):
+            return True
+    return False
+
+
 def tolerances(plan: Plan, study: str, case: str, nodes: int, params, t_final: float, tols,
                max_steps: int, min_steps: int, frames: int = FRAMES):
     """Per adaptive scheme, a search down ``tols``: each run takes at most ``max_steps``
@@ -217,7 +235,9 @@ def tolerances(plan: Plan, study: str, case: str, nodes: int, params, t_final: f
     (steps ~ tol^(-1 / (p + 1))).  A rung that diverged goes on to the next: a loose
     tolerance lets an explicit pair's step sit at its stability limit on the stiff modes
     and their energy grow, a tighter one may hold them; a rung that failed (the step
-    cap) or is the last ends the search."""
+    cap) or is the last ends the search, and so does a stability-bound rung (fewer than
+    ``STABILITY_BOUND`` times its predecessor's steps) that is no more accurate than its
+    predecessor (``STILL_IMPROVING``)."""
     if not plan.has_case(case):
         return []
     inst = plan.case(case, nodes, params)
@@ -225,7 +245,7 @@ def tolerances(plan: Plan, study: str, case: str, nodes: int, params, t_final: f
     def search(s):
         budget = s.step_budget(inst, adaptive=True)
         cap = max_steps if budget is None else min(max_steps, budget)
-        last = 0
+        last, previous = 0, {}
         for k, tol in enumerate(tols):
             (row,) = yield [Cell(case, s.name, nodes=nodes, dt=ADAPTIVE_DT0,
                                  steps=int(round(t_final / ADAPTIVE_DT0)), params=params,
@@ -238,9 +258,9 @@ def tolerances(plan: Plan, study: str, case: str, nodes: int, params, t_final: f
                 return
             if row.get("status") == "unstable":
                 continue  # no step count of an accurate run to compare the next with
-            if last and taken < STABILITY_BOUND * last:
-                return  # the step is set by stability, not the tolerance: rungs repeat
-            last = taken
+            if last and taken < STABILITY_BOUND * last and not _improved(row, previous):
+                return  # the step is set by stability and the errors repeat: so would rungs
+            last, previous = taken, row
 
     # a scheme whose declared budget is below ADAPTIVE_FACTOR times the coarsest fixed
     # rung's steps is left out: its runs would stop at the budget, short of any tolerance
