@@ -241,6 +241,44 @@ def test_a_failing_batch_becomes_failed_rows_and_the_search_goes_on(tmp_path):
     assert len(store.table()) == 2 and (store.table()["status"] == "failed").all()
 
 
+@pytest.mark.xdist_group("stretch3")
+def test_a_pool_worker_over_its_memory_bound_is_replaced_and_a_dead_one_resubmitted(
+        tmp_path, monkeypatch):
+    from vibench._executors import PoolExecutor
+
+    # three batches (a batch is the cells that share an executable)
+    cells = [Cell("stretch3", s, steps=20, study="s")
+             for s in ("spacetime-vi", "spacetime-vi-midpoint", "symplectic-euler")]
+    serial = ResultStore(tmp_path / "serial")
+    _Engine(serial, SerialExecutor(), set(), code_version, 3, log=lambda _: None).run(
+        cells, [], 1)
+    # every worker is over a 1 MB bound after its first batch: each batch gets a new process
+    monkeypatch.setenv("VIBENCH_WORKER_MEMORY_MB", "1")
+    store = ResultStore(tmp_path / "pool")
+    with PoolExecutor(1) as executor:
+        engine = _Engine(store, executor, set(), code_version, 3, log=lambda _: None)
+        engine.run(cells, [], 1)
+        assert executor.recycled == 3
+    assert len(engine.tally.worker_peak_mb) == 3 and engine.tally.recycles == 3
+    assert engine.tally.releases == 0  # a pool worker is replaced, never left to drop
+    timing = ["wall_time_s", "compile_time_s", "provenance"]
+    a = serial.table().set_index("cell_id").sort_index().drop(columns=timing)
+    b = store.table().set_index("cell_id").sort_index().drop(columns=timing)
+    pd.testing.assert_frame_equal(a, b, check_dtype=False)
+
+    # a worker killed mid-batch: its slot gets a new process and the batch runs again
+    monkeypatch.delenv("VIBENCH_WORKER_MEMORY_MB")
+    with PoolExecutor(1) as executor:
+        pid = executor._slots[0].submit(os.getpid).result()
+        h = executor.submit(json.dumps([cells[0].config()]))
+        os.kill(pid, signal.SIGKILL)
+        while not executor.wait([h], timeout=60):
+            pass
+        assert h.error is None and h.tries == 2
+    (res,) = json.loads(h.result)
+    assert res["row"]["status"] == "ok" and res["worker"]["pid"] != pid
+
+
 def test_bad_study_scheme_or_case_is_bad_input_naming_the_allowed(tmp_path, capsys):
     from vibench.cli import main
 

@@ -110,9 +110,11 @@ class Tally:
     #: compile time of the warm runs (their rows are dropped)
     warm_s: float = 0.0
     #: per worker process (pid): its peak resident memory (MB) and how many times it
-    #: dropped its compiled executables at the memory bound (``vibench._worker``)
+    #: dropped its compiled executables at the memory bound, or was replaced by a fresh
+    #: process there (``vibench._worker``): batches that ended over the bound
     worker_peak_mb: dict = dataclasses.field(default_factory=dict)
     releases: int = 0
+    recycles: int = 0
 
 
 class _Engine:
@@ -206,6 +208,12 @@ class _Engine:
             results = [self._failed_result(c, h.error) for c in cells]
         else:
             results = _from_json(json.loads(h.result))
+        worker = results[0].get("worker") if results else None
+        if worker:  # one batch, one worker
+            peaks = self.tally.worker_peak_mb
+            peaks[worker["pid"]] = max(peaks.get(worker["pid"], 0.0), worker["peak_mb"])
+            self.tally.releases += bool(worker["released"])
+            self.tally.recycles += bool(worker.get("retired"))
         for cell, res in zip(cells, results, strict=True):
             self._store(cell, res)
 
@@ -219,11 +227,6 @@ class _Engine:
 
     def _store(self, cell: Cell, res: dict) -> None:
         row, text = res["row"], res.get("history")
-        worker = res.get("worker")
-        if worker:
-            peaks = self.tally.worker_peak_mb
-            peaks[worker["pid"]] = max(peaks.get(worker["pid"], 0.0), worker["peak_mb"])
-            self.tally.releases += bool(worker["released"])
         cid = row["cell_id"]
         if cell.task == "reference":  # solved ahead for a timing study: kept on disk only
             self.log(f"[ref] {cell.study:14s} {cell.case:18s} reference to t = {cell.dt:g} "
@@ -383,13 +386,22 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
         f": compile {tally.compile_s:.0f} s, run {tally.run_s:.0f} s"
         + (f" (and {tally.warm_s:.0f} s compiling the timing studies' executables ahead)"
            if tally.warm_s else ""))
+    if tally.worker_peak_mb:
+        log(f"vibench bench: {len(tally.worker_peak_mb)} worker processes, peak "
+            f"{max(tally.worker_peak_mb.values()):.0f} MB resident"
+            + (f"; {tally.recycles} replaced at the "
+               f"{memory_bound_mb(executor.name == 'pool'):.0f} MB bound"
+               if tally.recycles else "")
+            + (f"; {tally.releases} dropped their executables there" if tally.releases else ""))
     extra = {"grid": grid_name(quick, full),
              "bench": {"executor": executor.name, "workers": executor.width,
                        "warm_compile_s": round(tally.warm_s, 1),
                        "worker_peak_mb": max(tally.worker_peak_mb.values(), default=None),
                        "driver_peak_mb": round(peak_mb(), 1),
-                       "worker_memory_bound_mb": memory_bound_mb(),
+                       "worker_memory_bound_mb": memory_bound_mb(executor.name == "pool"),
                        "worker_releases": tally.releases,
+                       "worker_recycles": tally.recycles,
+                       "worker_processes": len(tally.worker_peak_mb),
                        **{k: round(v, 1) for k, v in phases.items()}}}
     store.write_views(extra)
     if report:

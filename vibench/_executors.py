@@ -9,8 +9,9 @@ that finished, each with its result text or the exception that ended it.
   between batches; the tests use it).
 - ``pool``: ``--jobs N`` spawned worker processes (``spawn``: JAX is configured
   before it is imported, nothing is inherited).  A worker that dies (killed,
-  out of memory) breaks the pool: the pool is rebuilt and the batches that
-  were in flight are resubmitted, up to ``RETRIES`` times each.
+  out of memory) is replaced and the batches it held are resubmitted, up to
+  ``RETRIES`` times each; a worker over its memory bound after a batch is
+  replaced by a fresh process once it holds nothing in flight.
 - ``dask``: a Dask distributed scheduler (``--scheduler ADDR``; dask-jobqueue's
   Slurm or PBS clusters work unchanged).  The scheduler reschedules a task
   whose worker died; the task keys are unique per submission.
@@ -94,6 +95,10 @@ def _pool_init() -> None:
 
 
 class PoolExecutor(Executor):
+    """``jobs`` worker processes, each its own one-process pool (a slot), so that one
+    worker can be replaced alone: when it dies, and when it ends a batch over its memory
+    bound (``vibench._worker.memory_bound_mb``), as soon as it has nothing in flight."""
+
     name = "pool"
 
     def __init__(self, jobs: int):
@@ -103,10 +108,15 @@ class PoolExecutor(Executor):
         per = str(max(1, (os.cpu_count() or 1) // jobs))
         for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(name, per)
-        self._pool = self._new_pool()
+        self._slots = [self._new_pool() for _ in range(jobs)]
+        self._retiring: set[int] = set()
+        self._where: dict[Handle, int] = {}  # in flight: handle -> slot
+        #: workers replaced at their memory bound
+        self.recycled = 0
 
-    def _new_pool(self):
-        return cf.ProcessPoolExecutor(max_workers=self.width, initializer=_pool_init,
+    @staticmethod
+    def _new_pool():
+        return cf.ProcessPoolExecutor(max_workers=1, initializer=_pool_init,
                                       mp_context=multiprocessing.get_context("spawn"))
 
     def submit(self, payload, tag=None):
@@ -115,40 +125,57 @@ class PoolExecutor(Executor):
         return h
 
     def _start(self, h: Handle) -> None:
-        from vibench._worker import run_batch
+        from vibench._worker import pooled_batch
 
+        load = [sum(s == k for s in self._where.values()) for k in range(self.width)]
+        slot = min((k for k in range(self.width) if k not in self._retiring),
+                   key=load.__getitem__, default=min(range(self.width), key=load.__getitem__))
         h.tries += 1
-        h.future = self._pool.submit(run_batch, h.payload)
+        h.future = self._slots[slot].submit(pooled_batch, h.payload)
+        self._where[h] = slot
+
+    def _replace(self, slot: int) -> list[Handle]:
+        """A fresh process in ``slot``; the handles it still held, to resubmit."""
+        self._slots[slot].shutdown(wait=False, cancel_futures=True)
+        self._slots[slot] = self._new_pool()
+        self._retiring.discard(slot)
+        return [h for h, s in list(self._where.items()) if s == slot]
 
     def wait(self, handles, timeout=None):
         pending = {h.future: h for h in handles if not h.done}
         if not pending:
             return [h for h in handles if h.done]
         done, _ = cf.wait(pending, timeout=timeout, return_when=cf.FIRST_COMPLETED)
-        broken = False
+        broken: set[int] = set()
         for fut in done:
             h = pending[fut]
+            slot = self._where.pop(h)
             try:
-                h.result = fut.result()
+                h.result, over = fut.result()
+                if over:
+                    self._retiring.add(slot)
             except cf.process.BrokenProcessPool:
-                broken = True
+                broken.add(slot)
+                self._where[h] = slot
             except Exception as err:
                 h.error = err
-        if broken:  # a worker died: every batch in flight is lost with the pool
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            self._pool = self._new_pool()
-            for h in pending.values():
-                if h.done:
-                    continue
+        for slot in broken:  # a worker died: the batches it held are lost with it
+            for h in self._replace(slot):
+                self._where.pop(h)
                 if h.tries > RETRIES:
                     h.error = RuntimeError(f"worker died {h.tries} times running this batch "
                                            "(killed, or out of memory)")
                 else:
                     self._start(h)
+        for slot in sorted(self._retiring):
+            if slot not in self._where.values():  # nothing in flight there: replace it now
+                self._replace(slot)
+                self.recycled += 1
         return [h for h in handles if h.done]
 
     def close(self):
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        for pool in self._slots:
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 class DaskExecutor(Executor):

@@ -7,13 +7,14 @@ the worker that runs it.  Every row is stamped with the version of the code
 that made it and the worker's environment.
 
 Memory: every result carries the worker's resident memory after its batch and
-the peak so far (``worker``); a worker whose resident memory is above
-``memory_bound_mb()`` (none unless ``VIBENCH_WORKER_MEMORY_MB`` sets one) after a
-batch drops what it keeps compiled (the executables of ``vibench._compiled``,
-the linear theory's, JAX's own jit caches), so that it starts its next batch
-from what the persistent compilation cache reloads.  The bound is soft: one
-batch may exceed it while it runs, and freed memory need not return to the
-system (see ``MEMORY_BOUND_MB``).
+the peak so far (``worker``).  A worker whose resident memory is above
+``memory_bound_mb`` after a batch is over its bound: a process-pool worker is
+then replaced by a fresh process (``recycle``: only a new process gives the
+memory back, the allocator keeps what a process frees), and any other worker
+drops what it keeps compiled (the executables of ``vibench._compiled``, the
+linear theory's, JAX's own jit caches).  Either way the next batch starts from
+what the persistent compilation cache reloads.  The bound is soft: one batch
+may exceed it while it runs.
 """
 
 from __future__ import annotations
@@ -25,16 +26,24 @@ import resource
 from typing import Any
 
 #: the default bound (MB) on a worker's resident memory between batches (0: none);
-#: ``VIBENCH_WORKER_MEMORY_MB`` sets one.  Off by default: on the default grid from a
-#: fresh clone a bound of 1500 MB made the workers drop their executables after 543
-#: batches while their peak stayed at 3180 MB (the allocator keeps what it freed), and
-#: the jitted helpers retraced after each drop took the bench from about 16 to 17:19
-MEMORY_BOUND_MB = 0
+#: ``VIBENCH_WORKER_MEMORY_MB`` sets another.  Dropping the executables inside a worker
+#: did not bound it (on the default grid at 1500 MB the workers dropped them after 543
+#: batches and still peaked at 3180 MB: the allocator keeps what it freed); replacing
+#: the process does
+MEMORY_BOUND_MB = 2000
 
 
-def memory_bound_mb() -> float:
+def memory_bound_mb(pooled: bool = True) -> float:
+    """The bound on a worker's resident memory between batches (MB; 0: none).
+
+    ``VIBENCH_WORKER_MEMORY_MB`` where set; else ``MEMORY_BOUND_MB`` for a process-pool
+    worker, and none for a serial or Dask one (dropping its executables costs their
+    retracing and did not bound the memory; Dask's nanny has a memory limit of its own).
+    """
     text = os.environ.get("VIBENCH_WORKER_MEMORY_MB")
-    return float(text) if text else float(MEMORY_BOUND_MB)
+    if text:
+        return float(text)
+    return float(MEMORY_BOUND_MB) if pooled else 0.0
 
 
 def resident_mb() -> float:
@@ -98,15 +107,28 @@ def execute(config: dict[str, Any]) -> dict[str, Any]:
 
 
 def run_batch(payload: str) -> str:
-    """A JSON list of cell configurations to a JSON list of results (see ``execute``)."""
+    """A JSON list of cell configurations to a JSON list of results (see ``execute``); a
+    worker over its memory bound afterwards drops what it keeps compiled."""
+    return _batch(payload, recycle=False)[0]
+
+
+def pooled_batch(payload: str) -> tuple[str, bool]:
+    """``run_batch`` in a process-pool worker: its results, and whether it is over its
+    memory bound (it then keeps its executables: the pool replaces the process)."""
+    return _batch(payload, recycle=True)
+
+
+def _batch(payload: str, recycle: bool) -> tuple[str, bool]:
     configure()
     from vibench._results import _dumps
 
     results = [execute(c) for c in json.loads(payload)]
-    before, bound = resident_mb(), memory_bound_mb()
-    released = bool(bound) and before > bound
+    before, bound = resident_mb(), memory_bound_mb(pooled=recycle)
+    over = bool(bound) and before > bound
+    released = over and not recycle
     if released:
         release()
     worker = {"pid": os.getpid(), "peak_mb": round(peak_mb(), 1),
-              "resident_mb": round(before, 1), "released": released}
-    return _dumps([{**r, "worker": worker} for r in results])
+              "resident_mb": round(before, 1), "released": released,
+              "retired": over and recycle}
+    return _dumps([{**r, "worker": worker} for r in results]), over
