@@ -214,6 +214,13 @@ class _Engine:
             peaks[worker["pid"]] = max(peaks.get(worker["pid"], 0.0), worker["peak_mb"])
             self.tally.releases += bool(worker["released"])
             self.tally.recycles += bool(worker.get("retired"))
+            if worker.get("retired") or worker["released"]:
+                c = cells[0]
+                self.log(f"vibench bench: worker {worker['pid']} at {worker['resident_mb']:.0f}"
+                         f" MB after {c.study}/{c.case}/{c.scheme or 'linear theory'} "
+                         f"(peak {worker['peak_mb']:.0f} MB): "
+                         + ("replaced by a fresh process" if worker.get("retired")
+                            else "its executables dropped"))
         for cell, res in zip(cells, results, strict=True):
             self._store(cell, res)
 

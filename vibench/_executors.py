@@ -9,9 +9,9 @@ that finished, each with its result text or the exception that ended it.
   between batches; the tests use it).
 - ``pool``: ``--jobs N`` spawned worker processes (``spawn``: JAX is configured
   before it is imported, nothing is inherited).  A worker that dies (killed,
-  out of memory) is replaced and the batches it held are resubmitted, up to
-  ``RETRIES`` times each; a worker over its memory bound after a batch is
-  replaced by a fresh process once it holds nothing in flight.
+  out of memory) is replaced and its batch resubmitted, up to ``RETRIES``
+  times; a worker over its memory bound after a batch is replaced by a fresh
+  process.
 - ``dask``: a Dask distributed scheduler (``--scheduler ADDR``; dask-jobqueue's
   Slurm or PBS clusters work unchanged).  The scheduler reschedules a task
   whose worker died; the task keys are unique per submission.
@@ -97,7 +97,8 @@ def _pool_init() -> None:
 class PoolExecutor(Executor):
     """``jobs`` worker processes, each its own one-process pool (a slot), so that one
     worker can be replaced alone: when it dies, and when it ends a batch over its memory
-    bound (``vibench._worker.memory_bound_mb``), as soon as it has nothing in flight."""
+    bound (``vibench._worker.memory_bound_mb``).  A slot runs one batch at a time; the
+    others wait here and go to the first slot that frees up."""
 
     name = "pool"
 
@@ -109,8 +110,8 @@ class PoolExecutor(Executor):
         for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(name, per)
         self._slots = [self._new_pool() for _ in range(jobs)]
-        self._retiring: set[int] = set()
-        self._where: dict[Handle, int] = {}  # in flight: handle -> slot
+        self._busy: dict[int, Handle] = {}  # slot -> the batch it runs
+        self._queue: list[Handle] = []
         #: workers replaced at their memory bound
         self.recycled = 0
 
@@ -121,59 +122,54 @@ class PoolExecutor(Executor):
 
     def submit(self, payload, tag=None):
         h = Handle(payload, tag)
-        self._start(h)
+        self._queue.append(h)
+        self._dispatch()
         return h
 
-    def _start(self, h: Handle) -> None:
+    def _dispatch(self) -> None:
         from vibench._worker import pooled_batch
 
-        load = [sum(s == k for s in self._where.values()) for k in range(self.width)]
-        slot = min((k for k in range(self.width) if k not in self._retiring),
-                   key=load.__getitem__, default=min(range(self.width), key=load.__getitem__))
-        h.tries += 1
-        h.future = self._slots[slot].submit(pooled_batch, h.payload)
-        self._where[h] = slot
+        for slot in range(self.width):
+            if not self._queue:
+                return
+            if slot not in self._busy:
+                h = self._queue.pop(0)
+                h.tries += 1
+                h.future = self._slots[slot].submit(pooled_batch, h.payload)
+                self._busy[slot] = h
 
-    def _replace(self, slot: int) -> list[Handle]:
-        """A fresh process in ``slot``; the handles it still held, to resubmit."""
+    def _replace(self, slot: int) -> None:
         self._slots[slot].shutdown(wait=False, cancel_futures=True)
         self._slots[slot] = self._new_pool()
-        self._retiring.discard(slot)
-        return [h for h, s in list(self._where.items()) if s == slot]
 
     def wait(self, handles, timeout=None):
-        pending = {h.future: h for h in handles if not h.done}
-        if not pending:
-            return [h for h in handles if h.done]
-        done, _ = cf.wait(pending, timeout=timeout, return_when=cf.FIRST_COMPLETED)
-        broken: set[int] = set()
-        for fut in done:
-            h = pending[fut]
-            slot = self._where.pop(h)
-            try:
-                h.result, over = fut.result()
-                if over:
-                    self._retiring.add(slot)
-            except cf.process.BrokenProcessPool:
-                broken.add(slot)
-                self._where[h] = slot
-            except Exception as err:
-                h.error = err
-        for slot in broken:  # a worker died: the batches it held are lost with it
-            for h in self._replace(slot):
-                self._where.pop(h)
-                if h.tries > RETRIES:
-                    h.error = RuntimeError(f"worker died {h.tries} times running this batch "
-                                           "(killed, or out of memory)")
-                else:
-                    self._start(h)
-        for slot in sorted(self._retiring):
-            if slot not in self._where.values():  # nothing in flight there: replace it now
-                self._replace(slot)
-                self.recycled += 1
+        self._dispatch()
+        mine = {id(h) for h in handles}
+        running = {h.future: slot for slot, h in self._busy.items() if id(h) in mine}
+        if running:
+            done, _ = cf.wait(running, timeout=timeout, return_when=cf.FIRST_COMPLETED)
+            for fut in done:
+                slot = running[fut]
+                h = self._busy.pop(slot)
+                try:
+                    h.result, over = fut.result()
+                    if over:  # a fresh process gives the memory back
+                        self._replace(slot)
+                        self.recycled += 1
+                except cf.process.BrokenProcessPool:  # the worker died with the batch
+                    self._replace(slot)
+                    if h.tries > RETRIES:
+                        h.error = RuntimeError(f"worker died {h.tries} times running this "
+                                               "batch (killed, or out of memory)")
+                    else:
+                        self._queue.insert(0, h)
+                except Exception as err:
+                    h.error = err
+            self._dispatch()
         return [h for h in handles if h.done]
 
     def close(self):
+        self._queue.clear()
         for pool in self._slots:
             pool.shutdown(wait=True, cancel_futures=True)
 

@@ -30,7 +30,7 @@ from typing import Any
 #: did not bound it (on the default grid at 1500 MB the workers dropped them after 543
 #: batches and still peaked at 3180 MB: the allocator keeps what it freed); replacing
 #: the process does
-MEMORY_BOUND_MB = 2000
+MEMORY_BOUND_MB = 1500
 
 
 def memory_bound_mb(pooled: bool = True) -> float:

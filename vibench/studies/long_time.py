@@ -2,17 +2,18 @@
 
 A timing study (one cell at a time, the machine to itself).  The stiff free rod
 (EA/EI = GA/EI = 1e4, unstretched start) at 64 nodes over 10 periods of its
-lowest free-free bending mode (and at 16 nodes over 100 periods on the full
-grid, ``vibench bench --full``), and the cantilever below flutter (0.8 u_cf, ``TUBE``
-setup) over three periods of its slow mode, each run against a Dopri8
-reference.  Every scheme that runs a case enters: the fixed-step ones over the
-ladder ``STIFF_DTS`` or ``CANTILEVER_DTS`` (rungs past a scheme's stability
-limit are rows that say so), the adaptive ones down the tolerance ladder
-``TOLERANCES`` (a search; each run takes at most ``ADAPTIVE_FACTOR`` times
-the steps of the finest fixed rung); both stop at the scheme's declared step
-budget.  Of the adaptive schemes of one family, order and implicitness the default
-grid takes the family's representative (``one_per_kind``: Tsit5, not Dopri5, for
-the explicit 5(4) pairs); the full grid takes them all.
+lowest free-free bending mode (and on the full grid, ``vibench bench --full``,
+at 16 nodes over 100 periods and at 256 nodes over the same ten), and the
+cantilever below flutter (0.8 u_cf, ``TUBE`` setup) over three periods of its
+slow mode, each run against a Dopri8 reference.  Every scheme that runs a case
+enters: the fixed-step ones over the ladder ``STIFF_DTS`` or ``CANTILEVER_DTS``
+(rungs past a scheme's stability limit are rows that say so), the adaptive ones
+down the tolerance ladder ``TOLERANCES`` (a search; each run takes at most
+``ADAPTIVE_FACTOR`` times the steps of the finest fixed rung); both stop at the
+scheme's declared step budget.  Of the adaptive schemes of one family, order and
+implicitness the default grid takes the family's representative
+(``one_per_kind``: Tsit5, not Dopri5, for the explicit 5(4) pairs); the full
+grid takes them all.
 """
 
 from __future__ import annotations
@@ -44,6 +45,10 @@ STIFF_T = round(100 * LOWEST_PERIOD / STIFF_DTS[0]) * STIFF_DTS[0]
 STIFF64_NODES = 64
 STIFF64_DTS = (1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5)
 STIFF64_T = round(10 * LOWEST_PERIOD / STIFF64_DTS[0]) * STIFF64_DTS[0]
+#: at 256 nodes (full grid) over the same horizon, the axial limit four times smaller:
+#: the ladder goes two rungs further down (every rung divides STIFF64_T)
+STIFF256_NODES = 256
+STIFF256_DTS = STIFF64_DTS[1:] + (3.125e-5, 1.5625e-5)
 #: the cantilever below flutter (0.8 u_cf): 3 periods of its slow mode
 CANTILEVER_FACTOR, CANTILEVER_T = 0.8, 2.0
 CANTILEVER_DTS = (4e-3, 1e-3, 2.5e-4, 1e-4)
@@ -315,6 +320,8 @@ class LongTime(AbstractStudy):
         out = [("free-rod-2d", STIFF64_NODES, STIFF, STIFF64_T, STIFF64_DTS, TOLERANCES)]
         if plan.full:
             out.insert(0, ("free-rod-2d", STIFF_NODES, STIFF, STIFF_T, STIFF_DTS, TOLERANCES))
+            out.insert(2, ("free-rod-2d", STIFF256_NODES, STIFF, STIFF64_T, STIFF256_DTS,
+                           TOLERANCES))
         if plan.has_case("cantilever-flutter"):
             u = round(CANTILEVER_FACTOR * flutter_speed(TUBE_NODES), 6)
             out.append(("cantilever-flutter", TUBE_NODES, TUBE + (("amplitude", 0.05), ("u", u)),
