@@ -112,6 +112,10 @@ class PoolExecutor(Executor):
         self._slots = [self._new_pool() for _ in range(jobs)]
         self._busy: dict[int, Handle] = {}  # slot -> the batch it runs
         self._queue: list[Handle] = []
+        #: slots replaced and not used since: their process starts (imports, reloads its
+        #: executables) only when a batch goes there, so a free slot with a process of
+        #: its own takes the next batch first (one batch at a time in a timing phase)
+        self._fresh: set[int] = set()
         #: workers replaced at their memory bound
         self.recycled = 0
 
@@ -129,10 +133,11 @@ class PoolExecutor(Executor):
     def _dispatch(self) -> None:
         from vibench._worker import pooled_batch
 
-        for slot in range(self.width):
+        for slot in sorted(range(self.width), key=lambda k: (k in self._fresh, k)):
             if not self._queue:
                 return
             if slot not in self._busy:
+                self._fresh.discard(slot)
                 h = self._queue.pop(0)
                 h.tries += 1
                 h.future = self._slots[slot].submit(pooled_batch, h.payload)
@@ -141,6 +146,7 @@ class PoolExecutor(Executor):
     def _replace(self, slot: int) -> None:
         self._slots[slot].shutdown(wait=False, cancel_futures=True)
         self._slots[slot] = self._new_pool()
+        self._fresh.add(slot)
 
     def wait(self, handles, timeout=None):
         self._dispatch()
