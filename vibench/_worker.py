@@ -25,11 +25,12 @@ import os
 import resource
 from typing import Any
 
-#: the default bound (MB) on a worker's resident memory between batches (0: none);
+#: the default bound (MB) on a pool worker's resident memory between batches (0: none);
 #: ``VIBENCH_WORKER_MEMORY_MB`` sets another.  Dropping the executables inside a worker
 #: did not bound it (on the default grid at 1500 MB the workers dropped them after 543
-#: batches and still peaked at 3180 MB: the allocator keeps what it freed); replacing
-#: the process does
+#: rows' batches and still peaked at 3180 MB: the allocator keeps what it freed);
+#: replacing the process does: at 1500 MB the default bench's largest process peaked at
+#: 2.5-2.6 GB (4.4 GB unbounded), for about 20-40 s more on two cores
 MEMORY_BOUND_MB = 1500
 
 
