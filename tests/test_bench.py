@@ -258,7 +258,7 @@ def test_a_pool_worker_over_its_memory_bound_is_replaced_and_a_dead_one_resubmit
     with PoolExecutor(1) as executor:
         engine = _Engine(store, executor, set(), code_version, 3, log=lambda _: None)
         engine.run(cells, [], 1)
-        assert executor.recycled == 3
+        assert executor._fresh == {0}  # replaced after its last batch, nothing sent since
     assert len(engine.tally.worker_peak_mb) == 3 and engine.tally.recycles == 3
     assert engine.tally.releases == 0  # a pool worker is replaced, never left to drop
     timing = ["wall_time_s", "compile_time_s", "provenance"]

@@ -116,8 +116,6 @@ class PoolExecutor(Executor):
         #: executables) only when a batch goes there, so a free slot with a process of
         #: its own takes the next batch first (one batch at a time in a timing phase)
         self._fresh: set[int] = set()
-        #: workers replaced at their memory bound
-        self.recycled = 0
 
     @staticmethod
     def _new_pool():
@@ -161,7 +159,6 @@ class PoolExecutor(Executor):
                     h.result, over = fut.result()
                     if over:  # a fresh process gives the memory back
                         self._replace(slot)
-                        self.recycled += 1
                 except cf.process.BrokenProcessPool:  # the worker died with the batch
                     self._replace(slot)
                     if h.tries > RETRIES:
