@@ -251,21 +251,26 @@ class SpatialTube(AbstractModel):
         """Area law A(Omega, |Gamma|) = A0 |Gamma|^(-2 nu) / (1 + chi |Omega_bending|^2):
         Poisson narrowing and the phenomenological quadratic bending loss (module
         docstring: not Brazier's, which is quartic)."""
-        bend2 = omega[:, 1] ** 2 + omega[:, 2] ** 2
+        bend2 = jnp.sum(omega[:, 1:] ** 2, axis=1)
         return stretch ** (-2.0 * prm["nu"]) / (1.0 + prm["chi"] * bend2)
 
     def volumes(self, quat, r, prm):
         """F_i = A |Gamma_i|: fluid volume per reference length the shape allows."""
-        omega, gamma = self.strains(quat, r, prm)
+        return self._volumes(*self.strains(quat, r, prm), prm)
+
+    def _volumes(self, omega, gamma, prm):
         stretch = jnp.linalg.norm(gamma, axis=1)
         return self.section(omega, stretch, prm) * stretch
 
     def potential(self, quat, r, prm):
-        omega, gamma = self.strains(quat, r, prm)
-        dens = (prm["GJ"] * omega[:, 0] ** 2 + prm["EI"] * (omega[:, 1] ** 2 + omega[:, 2] ** 2)
-                + prm["EA"] * (gamma[:, 0] - 1.0) ** 2
-                + prm["GA"] * (gamma[:, 1] ** 2 + gamma[:, 2] ** 2))
-        return 0.5 * self.h(prm) * jnp.sum(dens)
+        return self._potential(*self.strains(quat, r, prm), prm)
+
+    def _potential(self, omega, gamma, prm):
+        # stiffnesses per strain component: one product and sum, not a slice per component
+        bending = jnp.stack([prm["GJ"], prm["EI"], prm["EI"]])
+        shear = jnp.stack([prm["EA"], prm["GA"], prm["GA"]])
+        stretch = gamma - jnp.asarray(E1)
+        return 0.5 * self.h(prm) * (jnp.sum(omega**2 * bending) + jnp.sum(stretch**2 * shear))
 
     # --- fluid ----------------------------------------------------------------
     def _fluid_state(self, q, v, quat, r, omega_dot, rdot, prm):
@@ -307,10 +312,12 @@ class SpatialTube(AbstractModel):
         omega, rdot = self.rates_of(v)
         h, w = self.h(prm), self.weights()
         rdot2 = jnp.sum(rdot**2, axis=1)
-        spin = 2.0 * omega[:, 0] ** 2 + omega[:, 1] ** 2 + omega[:, 2] ** 2
+        spin = jnp.sum(omega**2 * jnp.array([2.0, 1.0, 1.0]), axis=1)
         kinetic = 0.5 * h * jnp.sum(w * (prm["rhoA"] * rdot2 + prm["rhoI"] * spin))
         gravity = prm["gravity"] * h * jnp.sum(w * prm["rhoA"] * r[:, 0])
-        out = kinetic + gravity - self.potential(quat, r, prm)
+        # the strains once, for the elastic energy and the outlet's pressure term
+        strains = self.strains(quat, r, prm)
+        out = kinetic + gravity - self._potential(*strains, prm)
         if not self.fluid:
             return out
         rho, rho_u, rho_u2 = self._coefficients(prm)
@@ -325,7 +332,7 @@ class SpatialTube(AbstractModel):
                             + 0.5 * flux2_rho * jnp.sum(gam**2, axis=1) / big_q)
         x_mid = 0.5 * (self._near(r)[:, 0] + self._next(r)[:, 0])
         fluid_weight = prm["gravity"] * h * jnp.sum(rho * big_q * x_mid)
-        outlet_pressure = 0.5 * rho_u2 * h * jnp.sum(self.volumes(quat, r, prm))
+        outlet_pressure = 0.5 * rho_u2 * h * jnp.sum(self._volumes(*strains, prm))
         return out + fluid + fluid_weight + outlet_pressure
 
     @property
