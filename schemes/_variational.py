@@ -83,15 +83,15 @@ class VariationalScheme(AbstractScheme):
         zero = model.tangent_zeros()
 
         def d1(q0, q1, v):
-            g0, gv = jax.grad(lambda e, w: lag(model, model.retract(q0, e), q1, w, dt, prm),
+            g0, gv = jax.grad(lambda e, w: lag(model, model.displace(q0, e), q1, w, dt, prm),
                               argnums=(0, 1))(zero, v)
-            _, back = jax.vjp(lambda e: model.local(model.retract(q0, e), q1), zero)
+            _, back = jax.vjp(lambda e: model.local(model.displace(q0, e), q1), zero)
             return g0 + back(gv)[0] / dt
 
         def d2(q0, q1, v):
-            g1, gv = jax.grad(lambda e, w: lag(model, q0, model.retract(q1, e), w, dt, prm),
+            g1, gv = jax.grad(lambda e, w: lag(model, q0, model.displace(q1, e), w, dt, prm),
                               argnums=(0, 1))(zero, v)
-            _, back = jax.vjp(lambda e: model.local(q0, model.retract(q1, e)), zero)
+            _, back = jax.vjp(lambda e: model.local(q0, model.displace(q1, e)), zero)
             return g1 + back(gv)[0] / dt
 
         return d1, d2
@@ -128,7 +128,7 @@ class VariationalScheme(AbstractScheme):
             if m:
                 zero = model.tangent_zeros()
                 _, g_of = jax.linearize(
-                    lambda e: model.constraints(model.retract(q0, e), prm), zero)
+                    lambda e: model.constraints(model.displace(q0, e), prm), zero)
                 g_t = jax.linear_transpose(g_of, zero)
             fn = functools.partial(residual, q0=q0, p0=p0, g_t=g_t)
             opts = dict(tol=self.newton_tol, maxiter=self.newton_maxiter, measured=n)
@@ -174,7 +174,8 @@ class VariationalScheme(AbstractScheme):
             base = step_measures(model, prm)
 
             def measure(s):  # (q, p, work): the energy at the velocity of (q, p)
-                return base(s[0], model.velocity(s[0], s[1], prm), s[1], s[2])
+                v, energy = model.velocity_and_energy(s[0], s[1], prm)
+                return base(s[0], v, s[1], s[2], energy=energy)
 
             return frame_loop(step, state0, steps, frames, save=lambda s: s[:3],
                               measure=measure, fold=fold, acc0=acc0)
@@ -224,8 +225,8 @@ def initial_measures(model: AbstractModel):
     if key not in _INITIAL:
         def first(q0, v0, prm):
             p0 = model.momentum(q0, v0, prm)
-            measured = step_measures(model, prm)(q0, model.velocity(q0, p0, prm), p0,
-                                                 jnp.zeros(()))
+            v, energy = model.velocity_and_energy(q0, p0, prm)
+            measured = step_measures(model, prm)(q0, v, p0, jnp.zeros(()), energy=energy)
             return p0, extremes_init(measured)
 
         _INITIAL[key] = jit(first)

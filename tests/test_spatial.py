@@ -161,3 +161,56 @@ def test_local_chart_gives_the_group_model_s_accelerations():
     # rotation part of that correction is (omega x omega)/2 = 0
     np.testing.assert_allclose(np.asarray(a_chart), np.asarray(a_model), rtol=1e-10,
                                atol=1e-10 * float(np.abs(a_model).max()))
+
+
+def _moved_state(name: str, nodes: int = 6):
+    """A state of ``name`` off its initial one: rotated nodes, a velocity everywhere."""
+    case = make_case(name, nodes, {})
+    model = case.model
+    prm = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in case.model_params().items()}
+    q0, v0 = (jnp.asarray(a, dtype=jnp.float64) for a in case.initial_state())
+    rng = np.random.default_rng(7)
+    q = model.retract(q0, jnp.asarray(0.05 * rng.standard_normal(model.n_dof)))
+    v = v0 + jnp.asarray(0.3 * rng.standard_normal(model.n_dof))
+    return model, prm, q, v
+
+
+@pytest.mark.parametrize("name", ["free-rod-3d", "garden-hose-3d", "fluid-ring"])
+def test_derivatives_along_the_first_order_displacement_are_the_retraction_s(name):
+    """``displace`` has the Cayley retraction's derivative at zero, so the left-trivialized
+    gradient through it is the same function of q: its value and its derivative in q."""
+    import jax
+
+    model, prm, q, v = _moved_state(name)
+    zero = model.tangent_zeros()
+    along = jnp.asarray(np.random.default_rng(3).standard_normal(model.n_dof))
+
+    def gradient(move, qq):
+        return jax.grad(lambda e: model.lagrangian(move(qq, e), v, prm))(zero)
+
+    def value_and_slope(move):
+        return jax.jvp(lambda e: gradient(move, model.retract(q, e)), (zero,), (along,))
+
+    exact = jit(lambda: value_and_slope(model.retract))()
+    first = jit(lambda: value_and_slope(model.displace))()
+    for a, b in zip(first, exact, strict=True):
+        b = np.asarray(b)
+        np.testing.assert_allclose(np.asarray(a), b, rtol=1e-12, atol=1e-12 * np.abs(b).max())
+
+
+@pytest.mark.parametrize("name", ["free-rod-3d", "garden-hose-3d", "cantilever-flutter"])
+def test_the_energy_from_the_legendre_solve_is_the_energy_at_its_velocity(name):
+    """``velocity_and_energy``: ``1/2 (p - b).v - L(q, 0)`` is ``energy(q, velocity(q, p))``
+    to the round-off of the energy's largest term (``L(q, 0)``: a flow's or gravity's)."""
+    model, prm, q, v = _moved_state(name)
+
+    def both():
+        p = model.momentum(q, v, prm)
+        velocity, energy = model.velocity_and_energy(q, p, prm)
+        return (velocity, energy, model.energy(q, velocity, prm), model.velocity(q, p, prm),
+                model.lagrangian(q, model.tangent_zeros(), prm))
+
+    velocity, energy, direct, plain, l0 = (np.asarray(a) for a in jit(both)())
+    assert abs(energy - direct) <= 100 * EPS * (abs(l0) + abs(direct))
+    # the velocity is the plain inverse Legendre transform's (tangent to any constraint)
+    np.testing.assert_allclose(velocity, plain, rtol=1e-12, atol=1e-12)

@@ -167,6 +167,18 @@ class AbstractModel(abc.ABC):
         """``q`` moved by the tangent vector ``x`` (``q exp(x)`` to second order)."""
         return q + x
 
+    def displace(self, q, x):
+        """``retract`` to first order in ``x``: ``q + q_rate(q, x)``.
+
+        Its derivative at ``x = 0`` is the retraction's, so a left-trivialized
+        derivative (``q_gradient``, ``q_jvp``, the discrete Legendre transforms)
+        is the same function of ``q`` through either, to every order in ``q``; the
+        linear map leaves out the normalization of the Cayley map, whose
+        derivatives at zero vanish but took a third of an SE(3) step's
+        compiled graph.  Never a motion: a step moves by ``retract``.
+        """
+        return q + self.q_rate(q, x)
+
     def local(self, q0, q1):
         """The inverse of ``retract``: ``x`` with ``retract(q0, x) = q1``."""
         return q1 - q0
@@ -212,7 +224,7 @@ class AbstractModel(abc.ABC):
 
         if not self.lie:
             return jax.grad(fn)(q)
-        return jax.grad(lambda e: fn(self.retract(q, e)))(self.tangent_zeros())
+        return jax.grad(lambda e: fn(self.displace(q, e)))(self.tangent_zeros())
 
     def q_jvp(self, fn, q, x):
         """``(fn(q), d/d eps fn(retract(q, eps x)))``: a derivative along ``x``."""
@@ -220,7 +232,7 @@ class AbstractModel(abc.ABC):
 
         if not self.lie:
             return jax.jvp(fn, (q,), (x,))
-        return jax.jvp(lambda e: fn(self.retract(q, e)), (self.tangent_zeros(),), (x,))
+        return jax.jvp(lambda e: fn(self.displace(q, e)), (self.tangent_zeros(),), (x,))
 
     def static_key(self) -> tuple:
         """What fixes the compiled shapes and code (parameters are traced, not here)."""
@@ -287,9 +299,9 @@ class AbstractModel(abc.ABC):
             cache[size] = blocks
         return cache[size]
 
-    def _kkt_solve(self, q, prm, rhs, rhs_g, multipliers: bool = False):
+    def _kkt_solve(self, q, prm, rhs, rhs_g, multipliers: bool = False, mass=None):
         """``[M G^T; G 0] [a; lam] = [rhs; rhs_g]`` for ``a`` (``(a, lam)`` with
-        ``multipliers``).
+        ``multipliers``); ``mass``: ``M`` as a linear map, where the caller has it.
 
         Block-tridiagonal when the model declares ``blocks()`` and the system
         has more than ``DENSE_KKT`` unknowns.
@@ -300,7 +312,7 @@ class AbstractModel(abc.ABC):
         m, n = rhs_g.shape[0], self.n_dof
         pattern = self.pattern(n + m)
         if pattern is None or n + m <= DENSE_KKT:
-            big_g = jax.jacfwd(lambda e: self.constraints(self.retract(q, e), prm))(
+            big_g = jax.jacfwd(lambda e: self.constraints(self.displace(q, e), prm))(
                 self.tangent_zeros())
             kkt = jnp.block([[self.mass_matrix(q, prm), big_g.T], [big_g, jnp.zeros((m, m))]])
             x = jnp.linalg.solve(kkt, jnp.concatenate([rhs, rhs_g]))
@@ -308,8 +320,9 @@ class AbstractModel(abc.ABC):
         from vibench._structured import solve_linear
 
         zero = self.tangent_zeros()
-        _, mass = jax.linearize(lambda v: self.momentum(q, v, prm), zero)
-        _, g_of = jax.linearize(lambda e: self.constraints(self.retract(q, e), prm), zero)
+        if mass is None:
+            _, mass = jax.linearize(lambda v: self.momentum(q, v, prm), zero)
+        _, g_of = jax.linearize(lambda e: self.constraints(self.displace(q, e), prm), zero)
         g_t = jax.linear_transpose(g_of, zero)
 
         def op(x):
@@ -325,13 +338,35 @@ class AbstractModel(abc.ABC):
         With constraints, the velocity tangent to them whose momentum differs
         from ``p`` by a constraint force (the RATTLE projection).
         """
+        return self.velocity_and_energy(q, p, prm)[0]
+
+    def velocity_and_energy(self, q, p, prm):
+        """``(v, E)``: the velocity of ``(q, p)`` (``velocity``) and the energy there.
+
+        For a Lagrangian ``1/2 v.M v + b.v - U`` (quadratic in v) ``E = 1/2 v.M v +
+        U = 1/2 (p - b).v - L(q, 0)``, with ``b`` and ``L(q, 0)`` from the
+        linearization the solve for ``v`` is made of; with constraints ``(p - b).v``
+        adds ``lam . G v``, zero to the solve's round-off since ``v`` is tangent
+        to them.  The same value as ``energy(q, velocity(q, p))`` without a second
+        gradient of the Lagrangian: that gradient was a third of an SE(3)
+        step's per-step measures to compile.  A model with its own ``velocity``
+        takes ``energy`` at it.
+        """
+        import jax
         import jax.numpy as jnp
 
-        b = self.momentum(q, self.tangent_zeros(), prm)
+        if type(self).velocity is not AbstractModel.velocity:
+            v = self.velocity(q, p, prm)
+            return v, self.energy(q, v, prm)
+        zero = self.tangent_zeros()
+        (l0, b), lin = jax.linearize(
+            lambda v: jax.value_and_grad(self.lagrangian, argnums=1)(q, v, prm), zero)
         g = self.constraints(q, prm)
         if g is None:
-            return jnp.linalg.solve(self.mass_matrix(q, prm), p - b)
-        return self._kkt_solve(q, prm, p - b, jnp.zeros_like(g))
+            v = jnp.linalg.solve(self.mass_matrix(q, prm), p - b)
+        else:
+            v = self._kkt_solve(q, prm, p - b, jnp.zeros_like(g), mass=lambda x: lin(x)[1])
+        return v, 0.5 * jnp.dot(p - b, v) - l0
 
     def generalized_force(self, q, v, prm):
         """``F(q, v) = M(q) a``, the right-hand side of ``acceleration`` (constraints apart):

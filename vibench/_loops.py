@@ -23,7 +23,8 @@ OK, NOT_FINITE, SOLVE_FAILED = 0, 1, 2
 
 
 def step_measures(model, prm) -> Callable:
-    """``(q, v, p, work) -> (deviations, magnitudes)`` of one state of ``model``.
+    """``(q, v, p, work, energy=None) -> (deviations, magnitudes)`` of one state of ``model``
+    (``energy``: its value where the caller has it, ``model.energy(q, v)`` otherwise).
 
     Deviations are taken from their initial values (the energy, the energy less
     the forces' work on an open model, each momentum map on a free one);
@@ -31,8 +32,9 @@ def step_measures(model, prm) -> Callable:
     unit-norm drift).  The same quantities, per frame, as the runner's diagnostics.
     """
 
-    def measure(q, v, p, work):
-        energy = model.energy(q, v, prm)
+    def measure(q, v, p, work, energy=None):
+        if energy is None:
+            energy = model.energy(q, v, prm)
         dev = {"energy": energy}
         if not model.closed:
             dev["balance"] = energy - work

@@ -138,7 +138,7 @@ def _invariants_fn(model):
         return _INVARIANTS[key]
 
     def one(q, p, prm):
-        out = {"energy": model.energy(q, model.velocity(q, p, prm), prm)}
+        out = {"energy": model.velocity_and_energy(q, p, prm)[1]}
         if model.constraints(q, prm) is not None:
             out["volume"] = jnp.max(jnp.abs(model.constraints(q, prm)))
         if model.rotation_drift(q) is not None:
