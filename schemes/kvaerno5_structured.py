@@ -84,7 +84,8 @@ def solve(case: AbstractCase, dt, steps, frames=201, repeats=1) -> Trajectory:
 
         def measure(saved):
             q, p, w = saved
-            return base(q, model.velocity(q, p, prm), p, w)
+            v, energy = model.velocity_and_energy(q, p, prm)
+            return base(q, v, p, w, energy=energy)
 
         return frame_loop(step, (q0, v0, jnp.zeros(())), steps, frames, save=save,
                           measure=measure, fold=fold, acc0=acc0)
