@@ -51,7 +51,9 @@ class PlanarRod(AbstractModel):
         return prm["length"] / (self.nodes - 1)
 
     def weights(self):
-        return jnp.ones(self.nodes).at[0].set(0.5).at[-1].set(0.5)
+        w = np.ones(self.nodes)  # a constant: numpy, not a traced scatter
+        w[[0, -1]] = 0.5
+        return jnp.asarray(w)
 
     def strains(self, q, prm):
         g = q.reshape(self.nodes, 3)

@@ -180,12 +180,25 @@ class PlanarTube(AbstractModel):
 
     def rod(self, q):
         """All nodes (N, 3) from the free coordinates (fixed ones at the straight state)."""
-        base = jnp.asarray(self.straight().reshape(-1))
-        return base.at[self.free_index].set(q[: self.n_rod]).reshape(self.nodes, 3)
+        return self._embed(q[: self.n_rod], self.straight().reshape(-1))
 
     def rod_rate(self, v):
-        full = jnp.zeros(3 * self.nodes).at[self.free_index].set(v[: self.n_rod])
-        return full.reshape(self.nodes, 3)
+        return self._embed(v[: self.n_rod], np.zeros(3 * self.nodes))
+
+    def _embed(self, free, fixed):
+        """The (N, 3) nodes with ``free`` at ``free_index`` and ``fixed`` elsewhere, as a
+        concatenation of contiguous runs (the supports fix a few coordinates at the
+        ends): a scatter and its derivatives were 15% of a planar tube's compiled step."""
+        pieces, at, taken = [], 0, 0
+        for start, stop in _runs(self.free_index):
+            if start > at:
+                pieces.append(jnp.asarray(fixed[at:start]))
+            pieces.append(free[taken: taken + stop - start])
+            taken += stop - start
+            at = stop
+        if at < 3 * self.nodes:
+            pieces.append(jnp.asarray(fixed[at:]))
+        return jnp.concatenate(pieces).reshape(self.nodes, 3)
 
     def section(self, stretch, prm):
         """Area law A(|Gamma|) = A0 |Gamma|^(-2 nu), A0 = 1."""
@@ -234,7 +247,7 @@ class PlanarTube(AbstractModel):
 
     def _lagrangian(self, q, v, prm):
         g, gdot = self.rod(q), self.rod_rate(v)
-        h, w = self.h, jnp.ones(self.nodes).at[0].set(0.5).at[-1].set(0.5)
+        h, w = self.h, jnp.asarray(np.r_[0.5, np.ones(self.nodes - 2), 0.5])
         rho, rho_u, rho_u2 = self._coefficients(prm)
         rdot2 = jnp.sum(gdot[:, 1:] ** 2, axis=1)
         tube = 0.5 * h * jnp.sum(w * ((1.0 - rho) * rdot2 + prm["rhoI"] * gdot[:, 0] ** 2))
@@ -284,8 +297,8 @@ class PlanarTube(AbstractModel):
     def force(self, q, v, prm):
         if self.outlet != "free":
             return jnp.zeros_like(q)
-        full = jnp.zeros((self.nodes, 3)).at[-1, 1:].set(self.outlet_force(q, v, prm))
-        rod = full.reshape(-1)[self.free_index]
+        # the free outlet node's (theta, x, y) are the last free coordinates
+        rod = jnp.concatenate([jnp.zeros(self.n_rod - 2), self.outlet_force(q, v, prm)])
         out = jnp.concatenate([rod, jnp.zeros(q.size - self.n_rod)])
         if self.outlet_law == "prescribed":  # its pressure is the Lagrangian's term
             return out
@@ -327,3 +340,14 @@ class PlanarTube(AbstractModel):
     def transverse_index(self) -> np.ndarray:
         """Positions in q of the nodes' y coordinates (the transverse deflection)."""
         return np.nonzero(self.free_index % 3 == 2)[0]
+
+
+def _runs(index: np.ndarray) -> list[tuple[int, int]]:
+    """Maximal ranges ``[start, stop)`` of consecutive entries of a sorted index array."""
+    out: list[tuple[int, int]] = []
+    for i in index.tolist():
+        if out and out[-1][1] == i:
+            out[-1] = (out[-1][0], i + 1)
+        else:
+            out.append((i, i + 1))
+    return out
