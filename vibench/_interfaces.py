@@ -174,8 +174,8 @@ class AbstractModel(abc.ABC):
         derivative (``q_gradient``, ``q_jvp``, the discrete Legendre transforms)
         is the same function of ``q`` through either, to every order in ``q``; the
         linear map leaves out the normalization of the Cayley map, whose
-        derivatives at zero vanish but took a third of an SE(3) step's
-        compiled graph.  Never a motion: a step moves by ``retract``.
+        derivatives at zero vanish but still enter the compiled graph (3% of
+        an SE(3) tube's step).  Never a motion: a step moves by ``retract``.
         """
         return q + self.q_rate(q, x)
 
@@ -348,7 +348,7 @@ class AbstractModel(abc.ABC):
         linearization the solve for ``v`` is made of; with constraints ``(p - b).v``
         adds ``lam . G v``, zero to the solve's round-off since ``v`` is tangent
         to them.  The same value as ``energy(q, velocity(q, p))`` without a second
-        gradient of the Lagrangian: that gradient was a third of an SE(3)
+        gradient of the Lagrangian: that gradient was a fifth of an SE(3) tube
         step's per-step measures to compile.  A model with its own ``velocity``
         takes ``energy`` at it.
         """
