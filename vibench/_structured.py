@@ -50,11 +50,6 @@ class BlockPattern:
         # numpy, not jax arrays: a pattern is cached and may first be built while tracing
         self.valid = blocks >= 0
         self.gather = np.where(blocks >= 0, blocks, size)
-        # where each unknown sits in the flattened block layout: from_blocks gathers
-        # (a scatter, and its derivatives, cost more to compile and to run)
-        flat = self.gather.reshape(-1)
-        self.inverse = np.empty(size, dtype=int)
-        self.inverse[flat[flat < size]] = np.nonzero(flat < size)[0]
         colour = np.arange(self.nb) % 3
         seeds = np.zeros((3, self.b, self.nb, self.b))
         for c in range(3):
@@ -68,7 +63,9 @@ class BlockPattern:
         return jnp.concatenate([x, jnp.zeros(1, x.dtype)])[self.gather]
 
     def from_blocks(self, y):
-        return y.reshape(-1)[self.inverse]
+        # a scatter: as a gather (inverse permutation) it compiled from 2% fewer operations
+        # on a tube but the rod's explicit step ran 20% slower (0.55-0.60 s against 0.46 s)
+        return jnp.zeros(self.size + 1, y.dtype).at[self.gather].set(y)[: self.size]
 
     def mask(self, first: int):
         """Block-layout mask of the unknowns with index < ``first``."""
