@@ -136,9 +136,15 @@ class VariationalScheme(AbstractScheme):
                 x, its, ok = newton_solve(fn, guess, **opts)
                 refreshed = its
             else:
+                # on a Lie group the Newton matrix by differences: the products through
+                # the residual's derivative were a quarter of an SE(3) tube step's
+                # operations (garden hose, midpoint: 12 096 -> 9 193); a vector-space
+                # step keeps the exact Jacobian, with which a residual linear in delta
+                # (the trapezoid's and symplectic Euler's on a rod) converges in one
+                # iteration
                 y, its, ok, fac, refreshed, theta = chord_newton(
                     pattern.wrap(fn), pattern, pattern.to_blocks(guess), fac, have, theta,
-                    floor=pattern.to_blocks(floor(q0)), **opts)
+                    floor=pattern.to_blocks(floor(q0)), differences=model.lie, **opts)
                 x = pattern.from_blocks(y)
             delta = x[:n]
             q1, v = model.retract(q0, delta), delta / dt

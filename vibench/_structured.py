@@ -5,10 +5,12 @@ unknowns (a node's coordinates, then the multipliers of the constraints it
 owns) every Jacobian the schemes need is block-tridiagonal.  A model declares
 that ordering (``AbstractModel.blocks``); here it becomes a ``BlockPattern``:
 
-- the Jacobian is built from ``3 b`` Jacobian-vector products (block size
-  ``b``), one per colour: columns of blocks ``k = c mod 3`` at one offset never
-  share a row, so each product reads off one column of every third block
-  column (Curtis, Powell & Reid 1974);
+- the Jacobian is built from ``3 b`` products (block size ``b``), one per
+  colour: columns of blocks ``k = c mod 3`` at one offset never share a row,
+  so each product reads off one column of every third block column (Curtis,
+  Powell & Reid 1974): Jacobian-vector products with the seeds, or (a Lie
+  group's Newton matrix) forward differences along them, which compile
+  without differentiating the residual, itself a gradient, again;
 - it is factored by block LU without inter-block pivoting (the block Thomas
   algorithm, pivoted Gauss-Jordan inside each small block) in a ``lax.scan``
   over the blocks, O(nb b^3) work and O(nb b^2) memory;
@@ -30,6 +32,9 @@ import numpy as np
 #: refresh the Jacobian when the Newton update shrinks by less than this factor
 CONTRACTION = 0.05
 EPS = float(np.finfo(np.float64).eps)
+#: relative step of ``BlockPattern.difference_jacobian``: ``sqrt(eps)`` balances the
+#: forward difference's truncation (``h``) against its round-off (``eps / h``)
+DIFFERENCE_STEP = EPS ** 0.5
 
 
 class BlockPattern:
@@ -96,6 +101,29 @@ class BlockPattern:
         """Blocks of the Jacobian of a block-layout function at ``y``."""
         _, lin = jax.linearize(blocked_fn, y)
         return self._split(jax.vmap(lin)(self.seeds))
+
+    def difference_jacobian(self, blocked_fn: Callable, y, fy, linear=False):
+        """Blocks of the Jacobian of a block-layout function at ``y`` by forward differences.
+
+        The same coloured columns as ``jacobian``, each from ``(f(y + h s) - f(y)) / h``
+        (``fy = f(y)``; ``3 b`` evaluations of ``f`` in one batch) rather than from a
+        Jacobian-vector product through ``f``: differencing a residual that is itself
+        a gradient compiles without a second derivative.  The step is ``h =
+        DIFFERENCE_STEP max(|y|, 1)`` (the models' units, in which a configuration is
+        of order one), which leaves an error of about ``sqrt(eps)`` relative: a Newton
+        matrix that good contracts the iteration by that factor, far below what reusing
+        factors across steps costs.  ``linear``: a mask (block layout) of unknowns that
+        ``f`` is linear in (a constrained step's multipliers), differenced with a step
+        of their own size, so that their columns are exact to round-off.
+        """
+        size = jnp.maximum(jnp.abs(y), 1.0)
+        step = (y + jnp.where(linear, size, DIFFERENCE_STEP * size)) - y  # as represented
+        seeds = self.seeds > 0.0
+        vals = jax.vmap(blocked_fn)(jnp.where(seeds, y + step, y))
+        diag, lower, upper = self._split(vals - fy)
+        # columns of block k in diag[k] and lower[k] (block (k+1, k)), of block k+1 in upper[k]
+        after = jnp.concatenate([step[1:], jnp.ones((1, self.b), step.dtype)])
+        return diag / step[:, None, :], lower / step[:, None, :], upper / after[:, None, :]
 
     def linear_blocks(self, blocked_op: Callable):
         """Blocks of a linear block-layout operator."""
@@ -197,6 +225,7 @@ def chord_newton(
     maxiter: int,
     measured: int,
     floor=1.0,
+    differences: bool = False,
 ):
     """Newton on a block-layout residual, reusing the factored Jacobian while it contracts.
 
@@ -204,11 +233,18 @@ def chord_newton(
     earlier iterate, possibly an earlier time step) and refreshes them at the
     current iterate when an update shrinks by less than ``CONTRACTION`` (or
     grows: then the update is discarded).  Once refreshed at every iteration it
-    is Newton's method.  The error left after an update of size ``|dx|`` is
-    estimated as ``theta / (1 - theta) |dx|`` with the contraction ``theta``
-    of the iteration (Hairer & Wanner, Solving ODEs II, IV.8); on a step's
-    first iteration ``theta0``, the chord rate of the carried factors measured
-    on an earlier step that did not refresh them (1: unknown).  Converged
+    is Newton's method.  ``differences``: the Jacobian from forward differences
+    (``BlockPattern.difference_jacobian``; the unknowns past ``measured``, a
+    constrained step's multipliers, must enter the residual linearly), exact to
+    ``sqrt(eps)``, instead of from Jacobian-vector products: a graph without
+    the residual's derivative to compile, for one more iteration where the
+    residual is linear (whose exact Jacobian converges in one).
+
+    The error left after an update of size ``|dx|`` is estimated as ``theta /
+    (1 - theta) |dx|`` with the contraction ``theta`` of the iteration (Hairer
+    & Wanner, Solving ODEs II, IV.8); on a step's first iteration ``theta0``,
+    the chord rate of the carried factors measured on an earlier step that did
+    not refresh them (1: unknown).  Converged
     when the update is below ``tol * (1 + |y|)`` on the first ``measured``
     unknowns, or when the estimated error left is below their round-off
     ``eps |y|``: a linear residual with exact factors (rate at round-off) thus
@@ -226,10 +262,15 @@ def chord_newton(
 
     def body(c):
         y, fac, prev, it, _, refresh, n_ref, theta_chord = c
-        fac = jax.lax.cond(refresh, lambda: factor(pattern.jacobian(blocked_residual, y)),
-                           lambda: fac)
+        r = blocked_residual(y)
+        def jacobian():
+            if differences:
+                return pattern.difference_jacobian(blocked_residual, y, r, ~keep)
+            return pattern.jacobian(blocked_residual, y)
+
+        fac = jax.lax.cond(refresh, lambda: factor(jacobian()), lambda: fac)
         n_ref = n_ref + refresh.astype(n_ref.dtype)
-        dx = solve(fac, blocked_residual(y))
+        dx = solve(fac, r)
         y_new = y - dx
         size = jnp.max(jnp.where(keep, jnp.abs(dx), 0.0))
         top = jnp.max(jnp.where(keep, jnp.abs(y_new), 0.0))
