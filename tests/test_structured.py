@@ -114,6 +114,8 @@ def test_declared_blocks_hold_and_colored_products_recover_the_jacobian(name, no
         own = pattern.dense(jit(lambda y: pattern.jacobian(blocked, y))(y))
         np.testing.assert_allclose(own, recovered, rtol=0, atol=1e-14 * scale)
     np.testing.assert_allclose(recovered, dense, rtol=0, atol=1e-12 * scale)
+    if not model.lie:  # the steps difference on Lie groups only (a compile per model)
+        return
     # the Newton matrix of a step on a Lie group: forward differences along the same
     # seeds, the multipliers (which enter linearly) by a step of their own size.  Its
     # error is O(sqrt(eps)) times the residual's curvature against its slope; a column
