@@ -1,4 +1,6 @@
 import math
+import multiprocessing
+import os
 import subprocess
 import sys
 
@@ -6,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from vibench._report import fmt_value, markdown_table, write_report
+from vibench._report import fmt_value, markdown_table, render, write_report
 from vibench._results import ResultStore, cell_id
 
 
@@ -147,3 +149,24 @@ def test_names_in_table_cells_render_as_code_in_html(tmp_path):
     page = rp.to_html([rp.Table(pd.DataFrame({"scheme": ["`spacetime-vi` <= 0.1 s"]}))],
                       tmp_path)
     assert "<code>spacetime-vi</code> &lt;= 0.1 s" in page and "`" not in page
+
+
+def test_render_draws_every_job_in_forked_processes_and_raises_a_failure(tmp_path):
+    def job(k):
+        def draw():
+            (tmp_path / f"{k}.txt").write_text(str(os.getpid()))
+            return k % 2 == 0
+        return draw
+
+    assert render([job(k) for k in range(5)], width=2) == [True, False, True, False, True]
+    pids = {int((tmp_path / f"{k}.txt").read_text()) for k in range(5)}
+    if "fork" in multiprocessing.get_all_start_methods():
+        assert os.getpid() not in pids  # drawn by the children, not in this process
+    assert render([job(7)], width=2) == [False]  # one job: drawn here
+    assert int((tmp_path / "7.txt").read_text()) == os.getpid()
+
+    def broken():
+        raise ValueError("no data to draw")
+
+    with pytest.raises(ValueError, match="no data to draw"):
+        render([broken, job(0)], width=2)

@@ -425,6 +425,62 @@ def to_html(blocks: list, fig_dir: Path) -> str:
 
 
 
+def _image_job(img: Image, path: Path):
+    def job() -> bool:
+        from vibench._plotting import save_png
+
+        save_png(img.figure, path)
+        return True
+    return job
+
+
+def _animation_job(anim: Animation, path: Path):
+    def job() -> bool:
+        tmp = path.with_suffix(".tmp.gif")
+        if anim.write(tmp):
+            os.replace(tmp, path)
+            return True
+        tmp.unlink(missing_ok=True)
+        return False
+    return job
+
+
+#: the drawing jobs of the report being written, read by the forked processes
+_JOBS: list = []
+
+
+def _run_job(k: int) -> bool:
+    return _JOBS[k]()
+
+
+def render(jobs: list, width: int | None = None) -> list[bool]:
+    """Run the drawing ``jobs`` (each writes its file, returns a bool), ``width`` at a
+    time (every usable core, by default) in forked processes that inherit the built
+    figures; in this process where the platform cannot fork or one core is all there is.
+    Drawing (layout and rasterization) is most of a report's time."""
+    global _JOBS
+    import multiprocessing
+
+    if width is None:
+        width = (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                 else os.cpu_count() or 1)
+    width = min(width, len(jobs))
+    if width < 2 or "fork" not in multiprocessing.get_all_start_methods():
+        return [job() for job in jobs]
+    _JOBS = jobs
+    try:
+        with warnings.catch_warnings():
+            # JAX warns at every fork once it has a backend (the asynchronous study's
+            # section computes element frequencies): the children draw with matplotlib
+            # and never call JAX
+            warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called",
+                                    category=RuntimeWarning)
+            with multiprocessing.get_context("fork").Pool(width) as pool:
+                return pool.map(_run_job, range(len(jobs)), chunksize=1)
+    finally:
+        _JOBS = []
+
+
 def write_report(out_dir: str | Path) -> dict[str, Path]:
     """Write figures/*.png, report.md and report.html under ``out_dir``; return their paths."""
     out_dir = Path(out_dir)
@@ -436,25 +492,16 @@ def write_report(out_dir: str | Path) -> dict[str, Path]:
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise ValueError(f"two figures of the report share the name {dup[0]!r}")
-    if images:
-        from vibench._plotting import save_png
-
+    anims = [b for b in blocks if isinstance(b, Animation)]
+    if images or anims:
         fig_dir.mkdir(exist_ok=True)
-        for img in images:
-            save_png(img.figure, fig_dir / f"{img.name}.png")
-            written[f"figures/{img.name}.png"] = fig_dir / f"{img.name}.png"
+    # an animation (the longest to draw) first; then every figure
+    drawn = render([_animation_job(a, fig_dir / f"{a.name}.gif") for a in anims]
+                   + [_image_job(img, fig_dir / f"{img.name}.png") for img in images])
+    written.update({f"figures/{img.name}.png": fig_dir / f"{img.name}.png" for img in images})
     # an animation with nothing to draw leaves the report
-    moving = []
-    for anim in (b for b in blocks if isinstance(b, Animation)):
-        fig_dir.mkdir(exist_ok=True)
-        path = fig_dir / f"{anim.name}.gif"
-        tmp = path.with_suffix(".tmp.gif")
-        if anim.write(tmp):
-            os.replace(tmp, path)
-            written[f"figures/{anim.name}.gif"] = path
-            moving.append(anim.name)
-        else:
-            tmp.unlink(missing_ok=True)
+    moving = [a.name for a, ok in zip(anims, drawn, strict=False) if ok]
+    written.update({f"figures/{n}.gif": fig_dir / f"{n}.gif" for n in moving})
     blocks = [b for b in blocks if not isinstance(b, Animation) or b.name in moving]
     if fig_dir.is_dir():  # figures of an earlier report that this one no longer draws
         for old in [*fig_dir.glob("*.png"), *fig_dir.glob("*.gif")]:

@@ -150,33 +150,42 @@ def floor_of(run: pd.Series, runs: pd.DataFrame) -> float | None:
     ``STABILITY_BOUND`` times its steps, or a tenfold looser one (that ran) took more than
     ``1 / STABILITY_BOUND`` of them, ``1 / STABILITY_BOUND``.
     """
+    return floors(run.to_frame().T, runs)[0]
+
+
+def floors(which: pd.DataFrame, runs: pd.DataFrame) -> list[float | None]:
+    """``floor_of`` for every row of ``which`` against the same ``runs``, the ladder's
+    columns read once."""
     from vibench._report import floats
 
-    def mine(col):
-        return floats(run.to_frame().T, col).iloc[0]
-
-    rtol, dt = floats(runs, "rtol"), floats(runs, "dt")
-    status = runs["status"].astype(str) if "status" in runs else pd.Series("ok", runs.index)
-    mine_rtol = mine("rtol")
-    if pd.isna(mine_rtol):
-        mine_dt = mine("dt")
-        coarser = dt[rtol.isna() & (dt > mine_dt * (1 + 1e-9))]
-        if coarser.empty or not mine_dt > 0:
-            return None
-        nearest = coarser.idxmin()
-        if status[nearest] not in ("unstable", "failed"):
-            return None  # it ran: the scheme is not at its limit here
-        return float(mine_dt / coarser[nearest])
-    steps = floats(runs, "num_steps")
-    tighter = steps[status.eq("ok") & np.isclose(rtol, mine_rtol / 10, rtol=1e-6)]
-    looser = steps[status.eq("ok") & np.isclose(rtol, mine_rtol * 10, rtol=1e-6)]
-    mine_steps = mine("num_steps")
-    if not mine_steps > 0:
-        return None
-    # a tenfold tighter tolerance added few steps, or a tenfold looser one saved few
-    bound = ((not tighter.empty and tighter.iloc[0] < STABILITY_BOUND * mine_steps)
-             or (not looser.empty and looser.iloc[0] > mine_steps / STABILITY_BOUND))
-    return 1.0 / STABILITY_BOUND if bound else None
+    rtol, dt = floats(runs, "rtol").to_numpy(), floats(runs, "dt").to_numpy()
+    steps = floats(runs, "num_steps").to_numpy()
+    status = (runs["status"].astype(str).to_numpy() if "status" in runs
+              else np.full(len(runs), "ok"))
+    fixed, ran = np.isnan(rtol), status == "ok"
+    out: list[float | None] = []
+    for mine_rtol, mine_dt, mine_steps in zip(floats(which, "rtol"), floats(which, "dt"),
+                                              floats(which, "num_steps"), strict=True):
+        if math.isnan(mine_rtol):
+            coarser = np.nonzero(fixed & (dt > mine_dt * (1 + 1e-9)))[0]
+            if not len(coarser) or not mine_dt > 0:
+                out.append(None)
+                continue
+            nearest = coarser[np.argmin(dt[coarser])]
+            # a coarser rung that ran: the scheme is not at its limit here
+            out.append(float(mine_dt / dt[nearest])
+                       if status[nearest] in ("unstable", "failed") else None)
+            continue
+        if not mine_steps > 0:
+            out.append(None)
+            continue
+        tighter = steps[ran & np.isclose(rtol, mine_rtol / 10, rtol=1e-6)]
+        looser = steps[ran & np.isclose(rtol, mine_rtol * 10, rtol=1e-6)]
+        # a tenfold tighter tolerance added few steps, or a tenfold looser one saved few
+        bound = ((len(tighter) and tighter[0] < STABILITY_BOUND * mine_steps)
+                 or (len(looser) and looser[0] > mine_steps / STABILITY_BOUND))
+        out.append(1.0 / STABILITY_BOUND if bound else None)
+    return out
 
 
 def costs(rows: pd.DataFrame, col: str, target: float) -> pd.DataFrame:
@@ -189,7 +198,7 @@ def costs(rows: pd.DataFrame, col: str, target: float) -> pd.DataFrame:
         err = pd.to_numeric(g[col], errors="coerce").to_numpy()
         every = rows[rows["scheme"].astype(str).eq(scheme)]
         c = cost_at(wall, err, target, [setting_of(r) for _, r in g.iterrows()],
-                    [floor_of(r, every) for _, r in g.iterrows()])
+                    floors(g, every))
         out.append({"scheme": scheme, "family": str(g["family"].iloc[0]) if "family" in g
                     else "?", "cost": c})
     return pd.DataFrame(out, columns=["scheme", "family", "cost"])
