@@ -212,6 +212,20 @@ def test_compact_retires_rows_outside_the_grid_without_losing_them(tmp_path):
     assert [r["cell_id"] for r in retired] == ["b"]
 
 
+def test_compact_keeps_a_row_on_disk_that_the_index_never_saw(tmp_path):
+    # a Ctrl-C between ``add``'s append and its index entry, or another writer: the file
+    # is the source of truth, so compaction reads it again
+    store = ResultStore(tmp_path)
+    store.add(_row("a"))
+    with open(tmp_path / ResultStore.ROWS, "a") as fh:
+        fh.write(json.dumps(_row("b")) + "\n{torn\n")
+    with pytest.warns(UserWarning, match="not a result row") as seen:
+        store.compact()
+    assert len(seen) == 1
+    assert sorted(r["cell_id"] for r in ResultStore(tmp_path).rows()) == ["a", "b"]
+    assert (tmp_path / ResultStore.REJECTED).read_text() == "{torn\n"
+
+
 def test_corrupt_history_is_ignored_with_warning(tmp_path):
     store = ResultStore(tmp_path)
     store.add(_row("c1"), pd.DataFrame({"t": [0.0]}))

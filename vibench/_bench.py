@@ -380,10 +380,6 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
             phases["timing_s"] = time.perf_counter() - t
         completed = True
     finally:
-        # compacted from the file as it is on disk: a Ctrl-C between a row's append and
-        # its entry in the store's index (``ResultStore.add``) left a stored row that
-        # a compaction from the index dropped
-        store = ResultStore(store.out_dir)
         # only a complete whole run knows which cells the grid has: retire the others then
         retired = store.compact(keep=_planned_ids(static, engine) if whole and completed
                                 else None)

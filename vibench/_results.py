@@ -163,9 +163,12 @@ class ResultStore:
 
     # --- reading ------------------------------------------------------------------------
 
-    def _load(self) -> dict[str, dict]:
-        if self._index is not None:
+    def _load(self, fresh: bool = False) -> dict[str, dict]:
+        """The latest row per cell (read once; ``fresh``: read the file again, without
+        warning a second time about the lines it set aside)."""
+        if self._index is not None and not fresh:
             return self._index
+        warned = set(self._rejected) if fresh else set()
         index: dict[str, dict] = {}
         self._rejected = []
         if self.rows_path.is_file():
@@ -177,6 +180,8 @@ class ResultStore:
                     if row is None:
                         text = raw.decode("utf-8", errors="replace").rstrip("\n")
                         self._rejected.append(text)
+                        if text in warned:
+                            continue
                         warnings.warn(f"{self.rows_path}:{number}: not a result row, set aside "
                                       f"(the cell is recomputed): {text[:60]!r}", stacklevel=3)
                         continue
@@ -247,9 +252,11 @@ class ResultStore:
 
         Rejected lines go to ``rejected.jsonl``; with ``keep`` (a set of cell
         ids), rows outside it are moved to ``retired.jsonl``, never dropped.
-        Returns the number of rows retired.
+        Returns the number of rows retired.  The file is read again first: it is the
+        source of truth, and a row appended by ``add`` whose index entry never came (a
+        Ctrl-C between the two) or by another writer is kept.
         """
-        index = self._load()
+        index = self._load(fresh=True)
         retired = [] if keep is None else sorted(c for c in index if c not in keep)
         for name, lines in ((self.REJECTED, self._rejected),
                             (self.RETIRED, [_dumps(index[c], sort_keys=True,
