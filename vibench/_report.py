@@ -500,7 +500,7 @@ def write_report(out_dir: str | Path) -> dict[str, Path]:
                    + [_image_job(img, fig_dir / f"{img.name}.png") for img in images])
     written.update({f"figures/{img.name}.png": fig_dir / f"{img.name}.png" for img in images})
     # an animation with nothing to draw leaves the report
-    moving = [a.name for a, ok in zip(anims, drawn, strict=False) if ok]
+    moving = [a.name for a, ok in zip(anims, drawn[:len(anims)], strict=True) if ok]
     written.update({f"figures/{n}.gif": fig_dir / f"{n}.gif" for n in moving})
     blocks = [b for b in blocks if not isinstance(b, Animation) or b.name in moving]
     if fig_dir.is_dir():  # figures of an earlier report that this one no longer draws
