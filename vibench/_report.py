@@ -423,8 +423,6 @@ def to_html(blocks: list, fig_dir: Path) -> str:
             f"<body>\n{body}\n</body>\n</html>\n")
 
 
-
-
 def _image_job(img: Image, path: Path):
     def job() -> bool:
         from vibench._plotting import save_png
