@@ -273,6 +273,9 @@ class GardenHose3D(_Hose):
     #: its order ladder (a Dopri8 reference on SE(3) with labels, every scheme) costs
     #: about 40 s of the test session: run by ``nox -s verify``
     slow_checks: ClassVar[frozenset[str]] = frozenset({"temporal_order"})
+    #: a smoke row compiles an SE(3) step in 10 to 20 s: the default session checks the
+    #: families' representatives (the quick grid's schemes here), verify the others
+    representative_checks: ClassVar[frozenset[str]] = frozenset({"row"})
 
     def deflection(self, s):
         shape = s**2
@@ -323,6 +326,8 @@ class FluidRing(AbstractCase):
     #: about 45 s of the test session) runs with ``nox -s verify``; the default session
     #: keeps a 10 000-step run of spacetime-vi's invariants (tests/test_spatial.py)
     slow_checks: ClassVar[frozenset[str]] = frozenset({"conservation"})
+    #: as the garden hose's: the other members' smoke rows with ``nox -s verify``
+    representative_checks: ClassVar[frozenset[str]] = frozenset({"row"})
     diagnostics: ClassVar[frozenset[str]] = frozenset({"energy", "momentum", "volume"})
 
     def make_model(self):

@@ -449,6 +449,10 @@ class AbstractCase(abc.ABC):
     #: conformance checks of this case too slow for the default test session (marked
     #: ``slow``: ``nox -s verify`` runs them)
     slow_checks: ClassVar[frozenset[str]] = frozenset()
+    #: conformance checks the default test session runs on each family's representative
+    #: only (``AbstractScheme.representative``; every member of a family that declares
+    #: none): the other members' are marked ``slow`` too
+    representative_checks: ClassVar[frozenset[str]] = frozenset()
     #: which diagnostics apply: subset of {'energy', 'energy_balance', 'momentum', 'volume'}
     diagnostics: ClassVar[frozenset[str]] = frozenset({"energy"})
 

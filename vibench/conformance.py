@@ -198,7 +198,8 @@ def parametrize_with_checks(schemes: Iterable[str] | None = None,
     """A pytest ``parametrize`` mark over ``checks(...)``: the test receives one ``check``.
 
     A check that ends in ``KnownDeviation`` becomes an expected failure, one a case
-    declares slow (``AbstractCase.slow_checks``) is marked ``slow``; each
+    declares slow (``AbstractCase.slow_checks``, or ``representative_checks`` for a
+    scheme that is not its family's representative) is marked ``slow``; each
     case's checks share an xdist group (``--dist loadgroup``), so a case's
     reference, invariants and linear theory compile once per worker, and the
     other tests of a case (marked with its group) reuse its schemes' executables.
@@ -209,13 +210,33 @@ def parametrize_with_checks(schemes: Iterable[str] | None = None,
 
     from vibench import _registry
 
+    found = checks(schemes, cases, names)
+    first = _first_choices(found)
+
     def marks(c: Check) -> list:
-        slow = c.name in _registry.case_class(c.case).slow_checks
+        case = _registry.case_class(c.case)
+        slow = c.name in case.slow_checks or (
+            c.name in case.representative_checks and c.scheme not in first[c.case])
         return [pytest.mark.xdist_group(c.case), *([pytest.mark.slow] if slow else [])]
 
-    params = [pytest.param(_xfailing(c), id=c.id, marks=marks(c))
-              for c in checks(schemes, cases, names)]
+    params = [pytest.param(_xfailing(c), id=c.id, marks=marks(c)) for c in found]
     return pytest.mark.parametrize("check", params)
+
+
+def _first_choices(found: list[Check]) -> dict[str, set[str]]:
+    """Per case, each family's representatives among the schemes checked on it, or all of
+    a family's members where it declares none (as ``Plan.representatives`` takes them)."""
+    from vibench import _registry
+
+    members: dict[tuple[str, str], set[str]] = {}
+    for c in found:
+        members.setdefault((c.case, _registry.get("scheme", c.scheme).family), set()).add(
+            c.scheme)
+    first: dict[str, set[str]] = {}
+    for (case, _), group in members.items():
+        chosen = {s for s in group if _registry.get("scheme", s).representative}
+        first.setdefault(case, set()).update(chosen or group)
+    return first
 
 
 def _xfailing(check: Check) -> Check:
