@@ -55,7 +55,8 @@ def verify(session):
     """The slow verification runs (``-m slow``, each 20 to 50 s of SE(3) or dense
     compilation): the 3-D hose against the hanging-pipe equation and its in-plane
     boundary against the planar one, the SE(3) tube's temporal order for every scheme,
-    the SE(3) tubes' colored Jacobians, the structured Kvaerno5 against diffrax's dense
+    the SE(3) tubes' smoke rows of the schemes that are not their family's
+    representative, the SE(3) tubes' colored Jacobians, the structured Kvaerno5 against diffrax's dense
     one, the HTML report in headless Chromium (where installed).  CI runs it after
     ``tests``."""
     install(session, "-e", ".[test]")
