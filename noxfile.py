@@ -56,9 +56,9 @@ def verify(session):
     compilation): the 3-D hose against the hanging-pipe equation and its in-plane
     boundary against the planar one, the SE(3) tube's temporal order for every scheme,
     the SE(3) tubes' smoke rows of the schemes that are not their family's
-    representative, the SE(3) tubes' colored Jacobians, the structured Kvaerno5 against diffrax's dense
-    one, the HTML report in headless Chromium (where installed).  CI runs it after
-    ``tests``."""
+    representative, the SE(3) tubes' colored Jacobians, the structured Kvaerno5
+    against diffrax's dense one, the HTML report in headless Chromium (where
+    installed).  CI runs it after ``tests``."""
     install(session, "-e", ".[test]")
     session.run("pytest", *WORKERS, "-m", "slow", *session.posargs, env=ENV | ONE_THREAD)
 

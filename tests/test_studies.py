@@ -439,10 +439,11 @@ def test_report_scaling_and_long_time_sections(tmp_path):
     assert "| energy balance | `spacetime-vi` |" in cant and "| energy_balance_error |" in cant
     # at 1e-3: spacetime-vi's cheapest run is below it (<= 1 s) and its next coarser rung
     # (dt 1e-3, 4x coarser) diverged, so it needs at least 0.25 s; Tsit5's front crosses
-    # it between its runs (1 s, 2e-3) and (4 s, 5e-5): 4^(ln 2 / ln 40) = 1.30 s
+    # it between its runs (1 s, 2e-3) and (4 s, 5e-5): 4^(ln 2 / ln 40) = 1.30 s, less
+    # than the timing spread of a rerun (1.5x) above 1 s: undecided
     assert ("| cantilever-flutter, 32 nodes | energy balance (`energy_balance_error`) | "
-            "0.001 | `spacetime-vi` 0.25 - 1 s | `diffrax-tsit5` 1.3 s | ~0.771 | variational |"
-            in summary), summary
+            "0.001 | `spacetime-vi` 0.25 - 1 s | `diffrax-tsit5` 1.3 s | ~0.771 | undecided "
+            "(the margin is within a rerun's timing spread, 1.5x) |" in summary), summary
     assert md.index("## Summary") < md.index("## Provenance")
 
 

@@ -63,7 +63,21 @@ def test_an_upper_bound_decides_only_for_its_own_side():
     assert vd.cheaper(exact, bound) == "runge-kutta"  # RK <= 1 s < 2 s
     assert vd.cheaper(vd.Cost(0.5), bound).startswith("undecided")  # RK <= 1 s, var 0.5 s
     assert vd.cheaper(vd.Cost(3.0), vd.Cost(1.0)) == "runge-kutta"
-    assert vd.cheaper(bound, vd.Cost(2.0, bound=True)).startswith("undecided")
+    assert vd.cheaper(bound, vd.Cost(2.0, bound=True)).startswith("undecided (upper bounds")
+
+
+def test_a_family_is_cheaper_only_beyond_the_timing_spread_of_a_rerun():
+    spread = vd.TIMING_SPREAD
+    assert spread > 1
+    near = vd.Cost(1.0), vd.Cost(0.99 * spread)
+    assert vd.cheaper(*near).startswith("undecided (the margin is within")
+    assert vd.cheaper(*near[::-1]).startswith("undecided (the margin is within")
+    assert vd.cheaper(vd.Cost(1.0), vd.Cost(1.0)).startswith("undecided (the margin is within")
+    far = vd.Cost(1.0), vd.Cost(1.01 * spread)
+    assert vd.cheaper(*far) == "variational"
+    assert vd.cheaper(*far[::-1]) == "runge-kutta"
+    # without the margin the same costs decide
+    assert vd.cheaper(*near, spread=1.0) == "variational"
 
 
 def test_a_bound_at_the_stability_limit_has_a_floor_that_can_decide():
@@ -76,9 +90,10 @@ def test_a_bound_at_the_stability_limit_has_a_floor_that_can_decide():
     assert vd.floor_of(rows.iloc[2], rows) is None  # a coarser rung ran: no floor from it
     rk = vd.costs(rows, "err", 1e-3).set_index("scheme").loc["a", "cost"]
     assert rk.bound and rk.floor == 0.25 and rk.least == 0.25
-    assert vd.cheaper(vd.Cost(0.2), rk) == "variational"  # 0.2 s < the least RK could need
+    assert vd.cheaper(vd.Cost(0.1), rk) == "variational"  # 1.5 x 0.1 s < the least RK needs
+    assert vd.cheaper(vd.Cost(0.2), rk).startswith("undecided (the margin is within")
     assert vd.cheaper(vd.Cost(0.3), rk).startswith("undecided")
-    assert vd.cheaper(vd.Cost(0.3, bound=True, floor=1.5), rk) == "runge-kutta"
+    assert vd.cheaper(vd.Cost(0.3, bound=True, floor=2.0), rk) == "runge-kutta"
     # adaptive: a tenfold tighter tolerance added fewer than STABILITY_BOUND x the steps
     ada = pd.DataFrame({"scheme": "b", "rtol": [1e-3, 1e-4, 1e-5], "dt": 1e-4,
                         "status": "ok", "num_steps": [1000, 1100, 2000]})

@@ -22,8 +22,9 @@ stability limit).  A bounded cost is then the range ``floor - wall``.
 The verdict compares the cheapest scheme of each family at each target; a
 ratio above 1 means the variational family needs more time than the
 Runge-Kutta one.  A family is cheaper where its cost (its upper end) is below
-the other's least possible cost (its floor, or its exact cost); otherwise the
-verdict is left undecided.
+the other's least possible cost (its floor, or its exact cost) by more than the
+timing spread of a rerun (``TIMING_SPREAD``); otherwise the verdict is left
+undecided.
 """
 
 from __future__ import annotations
@@ -36,6 +37,14 @@ import pandas as pd
 
 #: the two accuracy targets of the verdicts
 TARGETS = (1e-3, 1e-6)
+#: how far a run's wall time, relative to the other runs of its bench, moves between fresh
+#: benches on one machine: over the timing studies' cells in the last six regenerations of
+#: the default store on the 2-core reference machine (cells of 0.2 s or more; each pair of
+#: consecutive benches divided by its median ratio), the 90th percentile of the factor was
+#: 1.29-1.52 and the largest 1.53-2.10.  A family is named cheaper only where its cost
+#: times this factor is below the other's least: three verdicts with ratios between 0.6 and
+#: 2.3 had changed from one bench to the next
+TIMING_SPREAD = 1.5
 #: an adaptive run whose tenfold tighter tolerance added fewer than this factor of steps is
 #: stability-bound (its step is set by the stiff modes): looser tolerances cost the same
 STABILITY_BOUND = 1.2
@@ -213,14 +222,17 @@ def _cheapest(table: pd.DataFrame, family: str) -> tuple[str, Cost] | None:
     return min(reached, key=lambda sc: sc[1].wall)
 
 
-def cheaper(var: Cost, rk: Cost) -> str:
+def cheaper(var: Cost, rk: Cost, spread: float = TIMING_SPREAD) -> str:
     """Which family is cheaper, where the costs decide it: one side's cost (an upper end
-    for a bound) below the least the other side could need (``Cost.least``).  Otherwise
-    the ladder did not reach a run coarse enough to tell."""
-    if var.wall < rk.least:
+    for a bound) times the timing ``spread`` below the least the other side could need
+    (``Cost.least``).  Otherwise the two are within the spread of a rerun, or the ladder
+    did not reach a run coarse enough to tell."""
+    if var.wall * spread < rk.least:
         return "variational"
-    if rk.wall < var.least:
+    if rk.wall * spread < var.least:
         return "runge-kutta"
+    if var.wall < rk.least or rk.wall < var.least or not (var.bound or rk.bound):
+        return f"undecided (the margin is within a rerun's timing spread, {spread:g}x)"
     return "undecided (upper bounds: the ladders start below the target)"
 
 

@@ -371,7 +371,11 @@ class LongTime(AbstractStudy):
                  "unstable or its adaptive steps stability-bound, so that no run costs much "
                  "less than a), and the ratio of the two (below 1: the variational scheme "
                  "is cheaper; '~': a ratio involving an upper bound). A family is named "
-                 "cheaper only where its cost is below the least the other could need."),
+                 "cheaper only where its cost is below the least the other could need by "
+                 f"more than {verdict.TIMING_SPREAD:g} times, the spread of a run's "
+                 "relative wall time between fresh benches measured on the 2-core "
+                 "reference machine (`vibench/_verdict.py`): closer costs are undecided, "
+                 "however the ratio falls in this run."),
             Table(pd.DataFrame(table)),
             Para(EQUIVALENCE_NOTE),
         ]
