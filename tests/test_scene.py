@@ -180,4 +180,9 @@ def test_summary_names_the_cheapest_and_what_the_other_family_costs():
     assert "more than 80 times as much (none got within" in text
     runs[2] = ("diffrax-tsit5", 32, 1e-4, 8.0, True)
     assert "costs 20 times as much" in scene._family_text("the hose", runs)
+    assert "timing spread" not in scene._family_text("the hose", runs)
     assert "no run got within" in scene._family_text("the hose", [runs[1]])
+    # within a rerun's timing spread neither family is named the cheaper
+    runs[2] = ("diffrax-tsit5", 32, 1e-4, 0.5, True)
+    near = scene._family_text("the hose", runs)
+    assert "costs 1.2 times as much, within a rerun's timing spread (1.5x): neither" in near

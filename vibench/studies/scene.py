@@ -44,6 +44,7 @@ from vibench import _report as rp
 from vibench._report import Image, Para, Table
 from vibench._runner import Cell
 from vibench._study import AbstractStudy, Plan, Search
+from vibench._verdict import TIMING_SPREAD
 from vibench.studies._common import FLUTTER_BETA, TUBE
 from vibench.studies.hose import WHIRL_T
 
@@ -557,7 +558,10 @@ def _family_text(scene_name: str, runs: list[tuple]) -> str:
                       f"{pick[2]:g}) costs "
                       + (f"{ratio:.2g} times as much" if within else
                          f"more than {ratio:.2g} times as much (none got within; its cheapest "
-                         "run, short of the nodes the scene needs, is a lower bound)"))
+                         "run, short of the nodes the scene needs, is a lower bound)")
+                      + (f", within a rerun's timing spread ({TIMING_SPREAD:g}x): neither "
+                         "family is the cheaper here" if within and ratio < TIMING_SPREAD
+                         else ""))
     return text + ("; " + ", ".join(others) if others else "")
 
 
