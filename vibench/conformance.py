@@ -224,19 +224,13 @@ def parametrize_with_checks(schemes: Iterable[str] | None = None,
 
 
 def _first_choices(found: list[Check]) -> dict[str, set[str]]:
-    """Per case, each family's representatives among the schemes checked on it, or all of
-    a family's members where it declares none (as ``Plan.representatives`` takes them)."""
+    """Per case, each family's representatives among the schemes checked on it
+    (``Plan.representatives`` over those schemes)."""
     from vibench import _registry
+    from vibench._study import Plan
 
-    members: dict[tuple[str, str], set[str]] = {}
-    for c in found:
-        members.setdefault((c.case, _registry.get("scheme", c.scheme).family), set()).add(
-            c.scheme)
-    first: dict[str, set[str]] = {}
-    for (case, _), group in members.items():
-        chosen = {s for s in group if _registry.get("scheme", s).representative}
-        first.setdefault(case, set()).update(chosen or group)
-    return first
+    plan = Plan(quick=False, schemes={s: _registry.scheme(s) for s in {c.scheme for c in found}})
+    return {case: {s.name for s in plan.representatives(case)} for case in {c.case for c in found}}
 
 
 def _xfailing(check: Check) -> Check:
