@@ -43,7 +43,8 @@ TARGETS = (1e-3, 1e-6)
 #: consecutive benches divided by its median ratio), the 90th percentile of the factor was
 #: 1.29-1.52 and the largest 1.53-2.10.  A family is named cheaper only where its cost
 #: times this factor is below the other's least: three verdicts with ratios between 0.6 and
-#: 2.3 had changed from one bench to the next
+#: 2.3 had changed from one bench to the next.  Two fresh benches of one code then gave the
+#: same 34 verdicts with this margin, and 4 different ones without it
 TIMING_SPREAD = 1.5
 #: an adaptive run whose tenfold tighter tolerance added fewer than this factor of steps is
 #: stability-bound (its step is set by the stiff modes): looser tolerances cost the same
