@@ -478,3 +478,25 @@ def test_a_long_wait_logs_what_is_still_running(tmp_path):
     assert any("still running" in line and "long/stretch3/spacetime-vi" in line
                for line in lines), lines
     assert engine.tally.statuses == {"ok": 1}
+
+
+def test_a_subset_run_keeps_the_whole_runs_bench_record_and_adds_its_own():
+    from vibench._bench import _run_record
+
+    whole = {"parallel_s": 900.0, "timing_s": 300.0}
+    first = _run_record({}, whole, True, "default", {})
+    assert first == {"grid": "default", "bench": whole}
+    part = {"parallel_s": 0.0, "timing_s": 25.0}
+    second = _run_record(first, part, False, "default",
+                         {"studies": ["scene-cost"], "schemes": None, "cases": None,
+                          "cells_run": 9})
+    assert second["bench"] == whole
+    assert second["subset_runs"] == [{"studies": ["scene-cost"], "cells_run": 9, **part}]
+    third = _run_record(second, part, False, "default",
+                        {"studies": None, "schemes": ["spacetime-vi"], "cases": None,
+                         "cells_run": 3})
+    assert len(third["subset_runs"]) == 2 and third["bench"] == whole
+    # a whole run starts the record again; so does a run of another grid
+    assert _run_record(third, part, True, "default", {}) == {"grid": "default", "bench": part}
+    assert _run_record(third, part, False, "quick", {"cells_run": 1}) == {
+        "grid": "quick", "bench": part}

@@ -186,3 +186,63 @@ def test_summary_names_the_cheapest_and_what_the_other_family_costs():
     runs[2] = ("diffrax-tsit5", 32, 1e-4, 0.5, True)
     near = scene._family_text("the hose", runs)
     assert "costs 1.2 times as much, within a rerun's timing spread (1.5x): neither" in near
+
+
+def test_cost_search_replays_the_onset_and_times_each_candidate_alone():
+    import pandas as pd
+
+    names = ["spacetime-vi", "spacetime-vi-midpoint"]
+    schemes = {n: _registry.get("scheme", n)() for n in names}
+    plan = Plan(quick=False, schemes=schemes)
+    u_ref = 5.6
+    shift = {"spacetime-vi": lambda dt: 0.0, "spacetime-vi-midpoint": lambda dt: 3.0 * dt}
+    limit = {"spacetime-vi": 3e-4, "spacetime-vi-midpoint": 1.0}
+    runner = _fake_rows(u_ref, shift, limit)
+    asked = []
+
+    def run(cells):
+        asked.append(list(cells))
+        return runner(cells)
+
+    onset = run_to_end(scene.onset_search(plan, "scene"), runner)
+    rows = run_to_end(scene.cost_search(plan, scene.COST_STUDY), run)
+    # the replay asks for exactly the onset search's cells, in its order, and the timing
+    # round comes last, alone: one cell per (scheme, dt) whose apparent u_cf was found
+    replay = [c for cells in asked[:-1] for c in cells]
+    assert [(r["case"], r["scheme"], r["dt"], r["study"]) for r in onset] == [
+        (c.case, c.scheme, c.dt, c.study) for c in replay]
+    timed = asked[-1]
+    assert {c.study for c in timed} == {scene.COST_STUDY}
+    assert {c.repeats for c in timed} == {scene.COST_REPEATS}
+    app = scene.apparent(pd.DataFrame([r for r in onset if r["case"] == scene.ONSET_CASE
+                                       and r["scheme"]]))
+    found = app[app["u_app"].notna()]
+    planar = [c for c in timed if c.case == scene.ONSET_CASE]
+    assert sorted((c.scheme, c.dt) for c in planar) == sorted(
+        zip(found["scheme"], found["dt"], strict=True))
+    # at the reference speed, over the search's horizon and frames (its executable)
+    assert {dict(c.params)["u"] for c in planar} == {u_ref}
+    assert {c.frames for c in planar} == {scene.FRAMES}
+    (spatial,) = [c for c in timed if c.case == scene.SPATIAL_CASE]
+    assert spatial.scheme == onset[-1]["scheme"] and spatial.dt == onset[-1]["dt"]
+    assert spatial.dt * spatial.steps == pytest.approx(scene.HORIZON)
+    assert len(rows) == len(replay) + len(timed)
+
+
+def test_timed_costs_replace_the_side_by_side_ones_only_where_all_are_timed():
+    import pandas as pd
+
+    app = pd.DataFrame({"scheme": ["a", "b", "c"], "nodes": [8, 8, 8], "dt": [1e-3, 4e-3, 1e-2],
+                        "u_app": [5.6, 5.61, None], "runs": [5, 5, 3], "note": ["", "", "x"],
+                        "cost_per_time_s": [1.0, 0.5, None]})
+    timed = {scene._key(scene.ONSET_CASE, "a", 8, 1e-3): 0.7,
+             scene._key(scene.ONSET_CASE, "b", 8, 4e-3): 0.6}
+    got, alone = scene.with_timed(app, timed)
+    assert alone
+    assert list(got["cost_per_time_s"].iloc[:2]) == [0.7, 0.6]
+    assert list(got["cost_side_by_side_s"].iloc[:2]) == [1.0, 0.5]
+    # one measured cost without a timed one: none replaced (never a mix of the two)
+    del timed[scene._key(scene.ONSET_CASE, "b", 8, 4e-3)]
+    got, alone = scene.with_timed(app, timed)
+    assert not alone and list(got["cost_per_time_s"].iloc[:2]) == [1.0, 0.5]
+    assert scene.with_timed(app, {}) == (app, False)

@@ -400,23 +400,40 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
                f"{memory_bound_mb(executor.name == 'pool'):.0f} MB bound"
                if tally.recycles else "")
             + (f"; {tally.releases} dropped their executables there" if tally.releases else ""))
-    extra = {"grid": grid_name(quick, full),
-             "bench": {"executor": executor.name, "workers": executor.width,
-                       "warm_compile_s": round(tally.warm_s, 1),
-                       "worker_peak_mb": max(tally.worker_peak_mb.values(), default=None),
-                       "driver_peak_mb": round(peak_mb(), 1),
-                       "worker_memory_bound_mb": memory_bound_mb(executor.name == "pool"),
-                       "worker_releases": tally.releases,
-                       "worker_recycles": tally.recycles,
-                       "worker_processes": len(tally.worker_peak_mb),
-                       **{k: round(v, 1) for k, v in phases.items()}}}
-    store.write_views(extra)
+    this = {"executor": executor.name, "workers": executor.width,
+            "warm_compile_s": round(tally.warm_s, 1),
+            "worker_peak_mb": max(tally.worker_peak_mb.values(), default=None),
+            "driver_peak_mb": round(peak_mb(), 1),
+            "worker_memory_bound_mb": memory_bound_mb(executor.name == "pool"),
+            "worker_releases": tally.releases,
+            "worker_recycles": tally.recycles,
+            "worker_processes": len(tally.worker_peak_mb),
+            **{k: round(v, 1) for k, v in phases.items()}}
+    store.write_views(_run_record(store.read_provenance(), this, whole, grid_name(quick, full),
+                                  {"studies": study_names, "schemes": schemes, "cases": cases,
+                                   "cells_run": tally.ran}))
     if report:
         from vibench._report import write_report
 
         for path in write_report(out).values():
             print(path)
     return 0
+
+
+def _run_record(previous: dict, this: dict, whole: bool, grid: str, subset: dict) -> dict:
+    """The provenance's record of the runs that made the store.
+
+    ``bench``: the last whole run's figures (phases, memory, workers).  A subset run
+    (``--study``, ``--scheme`` or ``--case``) adds its own, with what it chose, to
+    ``subset_runs`` and keeps ``bench`` as it was, so that adding one study's rows to a
+    store does not pass its few seconds off as the whole bench's.  A whole run starts
+    the record again."""
+    if whole or not previous.get("bench") or previous.get("grid") != grid:
+        return {"grid": grid, "bench": this}
+    chosen = {k: list(v) for k, v in subset.items() if k != "cells_run" and v is not None}
+    runs = list(previous.get("subset_runs") or [])
+    runs.append({**chosen, "cells_run": subset.get("cells_run"), **this})
+    return {"grid": grid, "bench": previous["bench"], "subset_runs": runs}
 
 
 def _warm_cells(timed: list[Cell], plan: Plan) -> list[Cell]:

@@ -236,11 +236,20 @@ def provenance_blocks(prov: dict) -> list:
                                         f"x64 {env.get('x64')}"),
                   (f"XLA options{tag}", json.dumps(env.get("xla_options") or {}))]
         items += [(f"{name}{tag}", ver) for name, ver in (env.get("packages") or {}).items()]
-    known = {"rows", "grid", "commits", "environments", "timing"}
+    known = {"rows", "grid", "commits", "environments", "timing", "subset_runs"}
     items += [(k, v if isinstance(v, str | Real) else json.dumps(v))
               for k, v in sorted(prov.items()) if k not in known]
-    return blocks + [Table(pd.DataFrame([i for i in items if i[1] is not None],
-                                        columns=["item", "value"]))]
+    blocks.append(Table(pd.DataFrame([i for i in items if i[1] is not None],
+                                     columns=["item", "value"])))
+    runs = prov.get("subset_runs") or []
+    if runs:
+        cols = ["studies", "schemes", "cases", "cells_run", "parallel_s", "timing_s",
+                "warm_compile_s", "worker_peak_mb"]
+        frame = pd.DataFrame([{c: ", ".join(r[c]) if isinstance(r.get(c), list) else r.get(c)
+                               for c in cols} for r in runs], columns=cols)
+        blocks += [Para("Rows added since by runs of a subset (`bench` above is the last "
+                        "whole run's):"), Table(frame.dropna(axis=1, how="all"))]
+    return blocks
 
 
 def timing_blocks(table: pd.DataFrame, studies: dict) -> list:

@@ -21,7 +21,11 @@ simulated second (wall time, compile excluded).
   whose apparent u_cf is within the tolerance: its cheapest step.  The 3-D
   model (``garden-hose-3d`` without gravity, started in the plane) at the same
   nodes and parameters: its own linear theory's u_cf, and the cost per simulated
-  second of the cheapest planar run's scheme and dt on it.
+  second of the cheapest planar run's scheme and dt on it.  The costs that decide
+  are timed alone (study ``scene-cost``, ``cost_search``): every (scheme, dt) whose
+  apparent u_cf was found, and the 3-D run, again one at a time with the machine to
+  themselves, the least of ``COST_REPEATS`` runs; the search's own runs ran beside
+  the bench's other cells, whose load moved their costs by up to 2.4x.
 - **The whirling hose** (``garden-hose-3d`` at its defaults, the ``whirl``
   study's runs): the limit cycle's amplitude (largest tip distance from the
   hanging axis over the last ``WINDOW`` of the run) and frequency (from the tip's
@@ -34,6 +38,7 @@ simulated second (wall time, compile excluded).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import ClassVar, final
 
@@ -66,6 +71,9 @@ FRAMES = 201
 SPATIAL_FACTOR, SPATIAL_T = 0.9, 0.25
 #: the whirling hose: the window the limit cycle is measured over (the run's last)
 WINDOW = 1.0
+#: the study that times the onset's runs alone (``cost_search``) and its repeats (the
+#: least wall time of them is the cost)
+COST_STUDY, COST_REPEATS = "scene-cost", 5
 
 ONSET_COLUMNS = ["setup", "nodes", "u_critical", "rel_error", "omega_critical", "kind"]
 CHOICE_COLUMNS = ["scene", "scheme", "model", "nodes", "dt", "observable", "value",
@@ -166,7 +174,11 @@ def _dt_ladder(scheme: str, dts, nodes: int, params: tuple, u_ref: float,
 
 
 def onset_search(plan: Plan, study: str) -> Search:
-    """The flutter-onset scene as one search (see the module docstring)."""
+    """The flutter-onset scene as one search (see the module docstring).
+
+    Where it gets that far it returns what it chose (``yield from`` hands it on): the
+    reference ``u_ref``, the ``params`` and ``nodes`` of the time runs, their rows
+    (``runs``) and the 3-D model's cost run (``spatial``, a Cell or None)."""
     setups = list(SETUPS.items())
     first = [Cell(ONSET_CASE, None, nodes=REFERENCE_NODES,
                   params=(("beta", FLUTTER_BETA), ("u", 0.0)), task="extrapolate",
@@ -204,19 +216,49 @@ def onset_search(plan: Plan, study: str) -> Search:
     spatial = params + (("gravity", 0.0), ("motion", "planar"))
     (lin,) = yield [Cell(SPATIAL_CASE, None, nodes=nodes, params=spatial, task="stability",
                          study=study)]
+    chose = {"u_ref": u_ref, "params": params, "nodes": nodes, "runs": runs, "spatial": None}
     app = onset_within(pd.DataFrame(runs), u_ref)
     if lin.get("status") != "ok" or app.empty:
-        return
+        return chose
     target = plan.case(SPATIAL_CASE, nodes, spatial)
     for _, best in app.sort_values("cost_per_time_s", kind="stable").iterrows():
         scheme = plan.schemes.get(str(best["scheme"]))
         if scheme is not None and scheme.supports(target):
             dt = float(best["dt"])
-            yield [Cell(SPATIAL_CASE, scheme.name, nodes=nodes, dt=dt,
-                        steps=int(round(SPATIAL_T / dt)),
-                        params=spatial + (("u", _speed(SPATIAL_FACTOR * u_ref)),),
-                        study=study)]
-            return
+            chose["spatial"] = Cell(SPATIAL_CASE, scheme.name, nodes=nodes, dt=dt,
+                                    steps=int(round(SPATIAL_T / dt)),
+                                    params=spatial + (("u", _speed(SPATIAL_FACTOR * u_ref)),),
+                                    study=study)
+            yield [chose["spatial"]]
+            break
+    return chose
+
+
+def cost_search(plan: Plan, study: str) -> Search:
+    """The onset's costs timed alone (study ``scene-cost``, a timing study).
+
+    It replays the onset search, whose cells the bench has stored by then (each round
+    answers at once), then asks, in one round, for every (scheme, nodes, dt) whose
+    apparent u_cf it found: one run at the reference u_cf over the same horizon and
+    frames (the same executable, loaded from the persistent cache), ``COST_REPEATS``
+    times, and the 3-D model's cost run the same way, over the same horizon as the
+    planar runs (its own, ``SPATIAL_T``, is 62 steps at dt 4e-3: a few milliseconds,
+    where the call's overhead is a large part of the time)."""
+    chose = yield from onset_search(plan, Scene.name)
+    if not chose:
+        return
+    u_ref, app = chose["u_ref"], apparent(pd.DataFrame(chose["runs"]))
+    found = app[app["u_app"].notna()]
+    cells = [dataclasses.replace(
+        _onset_cells(chose["nodes"], chose["params"], study, str(r["scheme"]),
+                     float(r["dt"]), u_ref), repeats=COST_REPEATS)
+        for _, r in found.iterrows()]
+    if chose["spatial"] is not None:
+        dt = chose["spatial"].dt
+        cells.append(dataclasses.replace(chose["spatial"], study=study, repeats=COST_REPEATS,
+                                         steps=int(round(HORIZON / dt))))
+    if cells:
+        yield cells
 
 
 def family_of(scheme: str) -> str:
@@ -251,19 +293,53 @@ def apparent(rows: pd.DataFrame) -> pd.DataFrame:
                                       "cost_per_time_s"])
 
 
-def onset_within(rows: pd.DataFrame, u_ref: float) -> pd.DataFrame:
+def _key(case, scheme, nodes, dt) -> tuple:
+    return (str(case), str(scheme), int(nodes), float(f"{float(dt):.12g}"))
+
+
+def timed_costs(store) -> dict[tuple, float]:
+    """The ``scene-cost`` rows that ran ok: (case, scheme, nodes, dt) -> wall time per
+    simulated second, timed alone (the least of the cell's repeats)."""
+    rows = rp.rows_of(store.table(), COST_STUDY)
+    if rows.empty:
+        return {}
+    ok = rows[rows["status"].astype(object).eq("ok")]
+    cost = rp.floats(ok, "wall_time_s") / rp.floats(ok, "t_final")
+    return {_key(r["case"], r["scheme"], r["nodes"], r["dt"]): float(c)
+            for (_, r), c in zip(ok.iterrows(), cost, strict=True) if math.isfinite(c)}
+
+
+def with_timed(app: pd.DataFrame, timed: dict | None) -> tuple[pd.DataFrame, bool]:
+    """``apparent``'s rows with the costs timed alone, where every row with a measured
+    cost has one (the side-by-side cost kept as ``cost_side_by_side_s``); else as they
+    are (a mix of the two would compare unlike measurements).  The flag: timed alone."""
+    if not timed or app.empty:
+        return app, False
+    measured = app["cost_per_time_s"].notna()
+    alone = [timed.get(_key(ONSET_CASE, r["scheme"], r["nodes"], r["dt"]))
+             for _, r in app.iterrows()]
+    if any(a is None for a, m in zip(alone, measured, strict=True) if m):
+        return app, False
+    out = app.assign(cost_side_by_side_s=app["cost_per_time_s"],
+                     cost_per_time_s=[math.nan if a is None else a for a in alone])
+    return out, True
+
+
+def onset_within(rows: pd.DataFrame, u_ref: float, timed: dict | None = None) -> pd.DataFrame:
     """The onset's (scheme, nodes, dt) whose apparent u_cf is within TOL of ``u_ref``
-    and whose cost was measured (``apparent``'s rows)."""
+    and whose cost was measured (``apparent``'s rows; costs timed alone where ``timed``,
+    ``timed_costs``' answer, has them all)."""
     app = apparent(rows) if len(rows) else apparent(pd.DataFrame(columns=["case", "scheme"]))
+    app, _ = with_timed(app, timed)
     return app[app["u_app"].notna() & ((app["u_app"] / u_ref - 1).abs() <= TOL)
                & app["cost_per_time_s"].notna()]
 
 
-def cheapest_onset(rows: pd.DataFrame, u_ref: float) -> dict | None:
+def cheapest_onset(rows: pd.DataFrame, u_ref: float, timed: dict | None = None) -> dict | None:
     """The cheapest (scheme, dt) whose apparent u_cf is within TOL of ``u_ref``."""
     if rows is None or not len(rows):
         return None
-    ok = onset_within(rows, u_ref)
+    ok = onset_within(rows, u_ref, timed)
     return None if ok.empty else ok.loc[ok["cost_per_time_s"].idxmin()].to_dict()
 
 
@@ -448,8 +524,11 @@ class Scene(AbstractStudy):
         blocks: list = []
         ref = reference_of(_first(rows, task="extrapolate"))
         choice: list[dict] = []
+        timed = timed_costs(store)
+        alone = False
         if ref is not None:
-            blocks += self._onset(rows, ref, choice)
+            alone = with_timed(apparent(rows), timed)[1]
+            blocks += self._onset(rows, ref, choice, timed if alone else None)
         whirl = rp.rows_of(store.table(), "whirl")
         table, wref = whirl_table(whirl, store)
         if len(table):
@@ -459,10 +538,14 @@ class Scene(AbstractStudy):
             blocks.insert(0, Table(frame))
             blocks.insert(0, Para(
                 "The cheapest run per scene and model whose observables are within 1% "
-                "(cost: wall time per simulated second, compile excluded, measured with "
-                "the bench's two workers side by side):"))
+                "(cost: wall time per simulated second, compile excluded; "
+                + (f"the flutter onset's timed alone, the least of {COST_REPEATS} runs with "
+                   f"the machine to itself (study `{COST_STUDY}`), the whirling hose's "
+                   if alone else "")
+                + "measured with the bench's two workers side by side):"))
             blocks.append(Image("scene-cost", "scene: cost per simulated second against "
-                                "the worst observable error", scene_chart(rows, ref, table)))
+                                "the worst observable error",
+                                scene_chart(rows, ref, table, timed if alone else None)))
         # the onset's time runs that were not ok are in its table's notes (a dt past a
         # scheme's stability limit); the rest are listed
         tries = (rows["case"] == ONSET_CASE) & rows["scheme"].notna()
@@ -474,10 +557,13 @@ class Scene(AbstractStudy):
         parts = []
         ref = reference_of(_first(rows, task="extrapolate"))
         if ref is not None:
-            app = onset_within(rows, ref[0])
+            app, alone = with_timed(apparent(rows), timed_costs(store))
+            app = app[app["u_app"].notna() & ((app["u_app"] / ref[0] - 1).abs() <= TOL)
+                      & app["cost_per_time_s"].notna()]
             if len(app):
                 parts.append(_family_text(
-                    "the flutter onset (u_cf within 1%)",
+                    "the flutter onset (u_cf within 1%"
+                    + (f"; costs timed alone, study `{COST_STUDY}`)" if alone else ")"),
                     [(r["scheme"], r["nodes"], r["dt"], r["cost_per_time_s"], True)
                      for _, r in app.iterrows()]))
         table, _ = whirl_table(rp.rows_of(store.table(), "whirl"), store)
@@ -491,7 +577,7 @@ class Scene(AbstractStudy):
         return [Para("What a scene needs (study `scene`, cost: wall time per simulated "
                      "second): " + "; ".join(parts) + ".")]
 
-    def _onset(self, rows, ref, choice) -> list:
+    def _onset(self, rows, ref, choice, timed=None) -> list:
         u_ref, u_err = ref
         lin = rows[rows.get("task") == "stability"] if "task" in rows.columns else rows.iloc[:0]
         table = []
@@ -504,7 +590,7 @@ class Scene(AbstractStudy):
                           "kind": r.get("case_kind")})
         lin_table = pd.DataFrame(table, columns=ONSET_COLUMNS).sort_values(
             ["setup", "nodes"], kind="stable")
-        app = apparent(rows)
+        app, alone = with_timed(apparent(rows), timed)
         blocks: list = [Para(
             f"Flutter onset (`{ONSET_CASE}`, beta = {FLUTTER_BETA:g}): the reference u_cf = "
             f"{u_ref:.7g} +- {u_err:.1g} (Richardson limit in nodes 17-129 and stiffness). "
@@ -525,9 +611,13 @@ class Scene(AbstractStudy):
             blocks += [Para("The time runs at the chosen nodes: per scheme and dt, the apparent "
                             "critical speed (the flutter study's bracketing, to "
                             f"{SEARCH_TOL:g}) against the reference, each ladder stopping "
-                            "at the first dt that is not ok or leaves the 1%:"),
+                            "at the first dt that is not ok or leaves the 1%"
+                            + (f"; cost_per_time_s timed alone (study `{COST_STUDY}`), "
+                               "cost_side_by_side_s the median over the search's runs, "
+                               "beside the bench's other cells" if alone else "")
+                            + ":"),
                        Table(app)]
-            best = cheapest_onset(rows, u_ref)
+            best = cheapest_onset(rows, u_ref, timed)
             if best is not None:
                 choice.append({"scene": "flutter onset", "scheme": best["scheme"],
                                "model": "planar", "nodes": best["nodes"], "dt": best["dt"],
@@ -535,8 +625,59 @@ class Scene(AbstractStudy):
                                "reference": u_ref, "rel_error": best["u_app"] / u_ref - 1,
                                "within": True, "cost_per_time_s": best["cost_per_time_s"],
                                "note": ""})
-                blocks += _spatial_blocks(rows, best, u_ref, choice)
+                blocks += _spatial_blocks(rows, best, u_ref, choice, timed)
         return blocks
+
+
+@final
+class SceneCost(AbstractStudy):
+    """The flutter onset's costs timed alone (``cost_search``): the scene study's
+    candidates run again, one at a time, with the machine to themselves."""
+
+    name: ClassVar[str] = COST_STUDY
+    title: ClassVar[str] = "What a scene costs, timed alone"
+    question: ClassVar[str] = (
+        "What does each of the flutter onset's candidate runs cost per simulated second "
+        "with the machine to itself, and how far off was the cost measured beside the "
+        "bench's other cells?")
+    description: ClassVar[str] = "flutter onset: the scene study's candidates timed alone"
+    order: ClassVar[int] = 16
+    timing: ClassVar[bool] = True
+
+    def searches(self, plan: Plan) -> list[Search]:
+        if plan.quick or not plan.has_case(ONSET_CASE):
+            return []
+        return [cost_search(plan, self.name)]
+
+    def blocks(self, rows, store):
+        scene = rp.rows_of(store.table(), Scene.name)
+        side = {_key(ONSET_CASE, r["scheme"], r["nodes"], r["dt"]): r["cost_per_time_s"]
+                for _, r in apparent(scene).iterrows()} if len(scene) else {}
+        runs = scene[(scene["case"] == SPATIAL_CASE) & scene["scheme"].notna()
+                     & scene["status"].astype(object).eq("ok")] if len(scene) else scene
+        for _, r in runs.iterrows():
+            side[_key(r["case"], r["scheme"], r["nodes"], r["dt"])] = (
+                float(r["wall_time_s"]) / float(r["t_final"]))
+        out = []
+        for key, alone in sorted(timed_costs(store).items()):
+            other = side.get(key, math.nan)
+            out.append({"case": key[0], "scheme": key[1], "nodes": key[2], "dt": key[3],
+                        "cost_alone_s": alone, "cost_side_by_side_s": other,
+                        "side_by_side_over_alone": other / alone})
+        blocks: list = []
+        if out:
+            frame = pd.DataFrame(out)
+            spread = frame["side_by_side_over_alone"].dropna()
+            blocks += [Para(
+                f"Per candidate of the `{Scene.name}` study: its wall time per simulated "
+                f"second alone (the least of {COST_REPEATS} runs, at the reference u_cf; "
+                "the 3-D run below it) and the median over its search's runs beside the "
+                "bench's other cells"
+                + (f" (side by side over alone: {spread.min():.2g} to {spread.max():.2g}, "
+                   f"median {spread.median():.2g})" if len(spread) else "")
+                + f". The `{Scene.name}` study's verdict uses the costs alone:"),
+                Table(frame)]
+        return blocks + rp.failure_blocks(rows)
 
 
 def _family_text(scene_name: str, runs: list[tuple]) -> str:
@@ -565,22 +706,28 @@ def _family_text(scene_name: str, runs: list[tuple]) -> str:
     return text + ("; " + ", ".join(others) if others else "")
 
 
-def _spatial_blocks(rows, best, u_ref, choice) -> list:
+def _spatial_blocks(rows, best, u_ref, choice, timed=None) -> list:
     spatial = rows[rows["case"] == SPATIAL_CASE]
     lin = spatial[spatial["scheme"].isna()] if len(spatial) else spatial
     run = spatial[spatial["scheme"].notna()] if len(spatial) else spatial
     if lin.empty:
         return []
     u = rp.floats(lin, "case_u_critical").iloc[0]
-    cost = math.nan
+    cost, base = math.nan, best["cost_per_time_s"]
     if len(run) and run["status"].iloc[0] == "ok":
-        cost = float(run["wall_time_s"].iloc[0]) / float(run["t_final"].iloc[0])
+        r = run.iloc[0]
+        cost = float(r["wall_time_s"]) / float(r["t_final"])
+        alone = (timed or {}).get(_key(SPATIAL_CASE, r["scheme"], r["nodes"], r["dt"]))
+        if alone is not None:
+            cost = alone
+        else:  # measured side by side: against the planar run's cost measured so too
+            base = best.get("cost_side_by_side_s", base)
     choice.append({"scene": "flutter onset", "scheme": best["scheme"], "model": "3-D (SE(3))",
                    "nodes": best["nodes"], "dt": best["dt"], "observable": "u_cf",
                    "value": u, "reference": u_ref, "rel_error": u / u_ref - 1,
                    "within": bool(abs(u / u_ref - 1) <= TOL), "cost_per_time_s": cost,
                    "note": "u_cf of its linear theory; cost of a run below it"})
-    ratio = cost / best["cost_per_time_s"] if math.isfinite(cost) else math.nan
+    ratio = cost / base if math.isfinite(cost) else math.nan
     return [Para(
         f"The same scene on the 3-D model (`{SPATIAL_CASE}`, gravity 0, started in the plane, "
         f"{best['nodes']} nodes, the soft setup): u_cf = {rp.fmt_value(u)} "
@@ -630,8 +777,9 @@ def _whirl_blocks(table: pd.DataFrame, ref: dict, choice: list) -> list:
     return blocks
 
 
-def scene_chart(rows, ref, whirl: pd.DataFrame):
-    """Cost per simulated second against the worst observable error, per scene."""
+def scene_chart(rows, ref, whirl: pd.DataFrame, timed: dict | None = None):
+    """Cost per simulated second against the worst observable error, per scene (the
+    onset's costs timed alone where ``timed`` has them all)."""
     from matplotlib.figure import Figure
 
     from vibench._plotting import scheme_color, scheme_marker
@@ -639,7 +787,7 @@ def scene_chart(rows, ref, whirl: pd.DataFrame):
     fig = Figure(figsize=(11.0, 4.2), layout="constrained")
     panels = []
     if ref is not None:
-        app = apparent(rows)
+        app, _ = with_timed(apparent(rows), timed)
         if len(app):
             app = app.assign(err=(app["u_app"] / ref[0] - 1).abs())
             panels.append(("flutter onset: |u_app / u_cf - 1|", app, "err"))
