@@ -25,7 +25,8 @@ simulated second (wall time, compile excluded).
   are timed alone (study ``scene-cost``, ``cost_search``): every (scheme, dt) whose
   apparent u_cf was found, and the 3-D run, again one at a time with the machine to
   themselves, the least of ``COST_REPEATS`` runs; the search's own runs ran beside
-  the bench's other cells, whose load moved their costs by up to 2.4x.
+  the bench's other cells, whose load moved their costs by 0.69x to 3.6x of the
+  costs alone (three timing runs on one store).
 - **The whirling hose** (``garden-hose-3d`` at its defaults, the ``whirl``
   study's runs): the limit cycle's amplitude (largest tip distance from the
   hanging axis over the last ``WINDOW`` of the run) and frequency (from the tip's
