@@ -47,6 +47,11 @@ class VariationalScheme(AbstractScheme):
     model_kinds: ClassVar[frozenset[str]] = frozenset({"lagrangian"})
     newton_tol: ClassVar[float] = 1e-13
     newton_maxiter: ClassVar[int] = 20
+    #: ``(a, b)`` where on a separable model (``AbstractModel.separable``) the discrete
+    #: Lagrangian is ``dt [1/2 v.M v - a V(q0) - b V(q1)]``: its Euler-Lagrange equations
+    #: are then explicit, a kick, a drift and a kick (``_explicit_step``), and are taken
+    #: so rather than by Newton; None: always by Newton
+    separable_weights: ClassVar[tuple[float, float] | None] = None
 
     @abc.abstractmethod
     def discrete_lagrangian(self, model: AbstractModel, q0, q1, v, dt, prm):
@@ -96,7 +101,45 @@ class VariationalScheme(AbstractScheme):
 
         return d1, d2
 
+    def explicit_on(self, model: AbstractModel) -> bool:
+        """Whether this scheme's step on ``model`` is explicit (``_explicit_step``)."""
+        return (self.separable_weights is not None and model.separable and not model.lie
+                and model.closed and not model.constrained)
+
+    def _explicit_step(self, model, prm, dt):
+        """The step on a separable model, in closed form.
+
+        With ``L_d = dt [1/2 v.M v - a V(q0) - b V(q1)]`` (``separable_weights``) and
+        ``M`` diagonal and constant, ``p0 + D1 L_d = 0`` and ``p1 = D2 L_d`` are
+
+            v = M^-1 (p0 - a dt grad V(q0)),   q1 = q0 + dt v,   p1 = M v - b dt grad V(q1):
+
+        the discrete Euler-Lagrange equations, whose residual is linear in ``q1`` with the
+        constant Jacobian ``-M / dt`` (so Newton with exact factors takes them in one
+        iteration, at the cost of a residual, a block-tridiagonal solve and a second
+        residual for its stopping test).  Trapezoidal (``a = b = 1/2``) it is
+        Stoermer-Verlet; ``grad V`` at the new configuration is carried to the next step.
+        The state is ``(q, p, work, grad V(q))``; no Newton iterations are counted.
+        """
+        a, b = self.separable_weights
+        grad = model.potential_gradient
+        mass = model.mass_diagonal(prm)
+
+        def step(state):
+            q0, p0, work, g0 = state
+            v = (p0 - a * dt * g0) / mass
+            q1 = q0 + dt * v
+            g1 = grad(q1, prm)
+            return (q1, mass * v - b * dt * g1, work, g1), jnp.zeros(2, int), jnp.asarray(True)
+
+        def start(q0, p0, v0=None):
+            return q0, p0, jnp.zeros(()), grad(q0, prm)
+
+        return step, start
+
     def _step(self, model, prm, dt):
+        if self.explicit_on(model):
+            return self._explicit_step(model, prm, dt)
         d1, d2 = self._legendre(model, prm, dt)
         n = model.n_dof
         g_probe = model.constraints(jnp.zeros(model.n_coords), prm)

@@ -20,7 +20,9 @@ linear and angular momentum are exact discrete invariants.
 
 For a separable model with constant mass (the free rod) the step is explicit
 in the strains (it is Stoermer-Verlet), and so bound by the same CFL-type
-limit as explicit methods.
+limit as explicit methods; it is then taken in closed form, a kick, a drift
+and a kick, with no Newton solve (``VariationalScheme._explicit_step``; the
+same configurations as the Newton step to round-off, tests/test_equivalence.py).
 """
 
 from __future__ import annotations
@@ -41,6 +43,9 @@ class SpacetimeVI(VariationalScheme):
     conserves: ClassVar[frozenset[str]] = frozenset(
         {"linear_momentum", "angular_momentum", "fluid_momentum", "energy_bounded"}
     )
+
+    #: trapezoidal: on a separable model, Stoermer-Verlet, stepped explicitly
+    separable_weights: ClassVar[tuple[float, float]] = (0.5, 0.5)
 
     def discrete_lagrangian(self, model, q0, q1, v, dt, prm):
         return 0.5 * dt * (model.lagrangian(q0, v, prm) + model.lagrangian(q1, v, prm))

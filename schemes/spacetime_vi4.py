@@ -20,7 +20,9 @@ The three sub-steps are one ``lax.scan`` over their coefficients, so the step
 is compiled once (not three times); each sub-step keeps its own Newton
 predictor and factors across macro steps (sub-step ``i`` of the next step has the
 same size as sub-step ``i`` of this one).  ``newton_iterations`` per step counts
-all three sub-steps' iterations.
+all three sub-steps' iterations.  On a separable model (the rods) each sub-step is
+taken explicitly (``VariationalScheme._explicit_step``), each handing the gradient
+at its new configuration to the next.
 """
 
 from __future__ import annotations
@@ -51,10 +53,21 @@ class SpacetimeVI4(VariationalScheme):
 
     discrete_lagrangian = SpacetimeVI.discrete_lagrangian
     discrete_forces = SpacetimeVI.discrete_forces
+    separable_weights = SpacetimeVI.separable_weights
 
     def _step(self, model, prm, dt):
         base = super()._step
         gammas = jnp.asarray(self.fractions, jnp.float64)
+        if self.explicit_on(model):
+            # three explicit trapezoidal steps, each handing its gradient to the next
+            def explicit(state):
+                def sub(carry, gamma):
+                    return self._explicit_step(model, prm, gamma * dt)[0](carry)[0], None
+
+                new, _ = jax.lax.scan(sub, state, gammas)
+                return new, jnp.zeros(2, int), jnp.asarray(True)
+
+            return explicit, self._explicit_step(model, prm, dt)[1]
 
         def step(state):
             q, p, work, extras = state

@@ -28,6 +28,9 @@ class SymplecticEuler(VariationalScheme):
         {"linear_momentum", "angular_momentum", "fluid_momentum", "energy_bounded"}
     )
 
+    #: the potential at the start: on a separable model a kick, then a drift
+    separable_weights: ClassVar[tuple[float, float]] = (1.0, 0.0)
+
     def discrete_lagrangian(self, model, q0, q1, v, dt, prm):
         return dt * model.lagrangian(q0, v, prm)
 

@@ -60,3 +60,34 @@ def test_symplectic_euler_differs_from_the_trapezoidal_scheme_with_a_fluid():
     nodes, params = smoke_setup("cantilever-flutter")
     diff = _paired_runs("cantilever-flutter", nodes, 1e-3, dict(params), steps=40)
     assert diff >= 1e-8, diff
+
+
+def _by_newton(name):
+    """A variational scheme's class with its explicit step switched off (Newton always),
+    under a name of its own (executables are cached by the scheme's class name)."""
+    cls = _registry.scheme(name).__class__
+    return type(f"{cls.__name__}ByNewton", (cls,), {"separable_weights": None})()
+
+
+@pytest.mark.parametrize("name,case", [
+    pytest.param(s, c, marks=pytest.mark.xdist_group(c))
+    for s in ("spacetime-vi", "symplectic-euler", "spacetime-vi4")
+    for c in ("free-rod-2d", "graded-rod")])
+def test_the_explicit_step_is_the_newton_step_on_a_separable_model(name, case):
+    scheme = _registry.scheme(name)
+    inst = make_case(case, smoke_setup(case)[0], dict(smoke_setup(case)[1]))
+    assert scheme.explicit_on(inst.model)
+    # the tubes (a gyroscopic fluid), the constrained tube and the rod in space are not
+    for other in ("cantilever-flutter", "collapsible-tube", "free-rod-3d"):
+        assert not scheme.explicit_on(make_case(other, smoke_setup(other)[0], {}).model)
+    fast = scheme.solve(inst, CONSERVATION_DT, CONSERVATION_STEPS, frames=CHECK_FRAMES)
+    slow = _by_newton(name).solve(inst, CONSERVATION_DT, CONSERVATION_STEPS,
+                                  frames=CHECK_FRAMES)
+    assert fast.status == slow.status == "ok", (fast.reason, slow.reason)
+    assert fast.stats["newton_iterations"] == 0 and slow.stats["newton_iterations"] >= 1
+    # one map, two ways of evaluating it: round-off per step (the Newton step forms the
+    # same update from a linear residual with exact factors), accumulated over the run
+    size = np.max(np.abs(slow.q))
+    assert np.max(np.abs(fast.q - slow.q)) / size <= 4 * EPS * CONSERVATION_STEPS
+    assert np.max(np.abs(fast.p - slow.p)) / np.max(np.abs(slow.p)) <= (
+        4 * EPS * CONSERVATION_STEPS)

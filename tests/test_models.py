@@ -138,3 +138,20 @@ def test_planar_rod_requires_two_nodes():
     for bad in (1, 0, 2.5):
         with pytest.raises(ValueError, match=">= 2"):
             PlanarRod(bad)
+
+
+@pytest.mark.parametrize("name", ["free-rod-2d", "graded-rod"])
+def test_rod_potential_gradient_in_closed_form_is_the_automatic_one(name):
+    import jax
+
+    from vibench._runner import make_case
+
+    case = make_case(name, 9, {})
+    prm, model = _prm(case), case.model
+    q, _ = case.initial_state()
+    # every strain away from rest, and a rotation of the whole rod
+    q = jnp.asarray(q) + 0.05 * jnp.sin(1.7 * jnp.arange(q.size, dtype=jnp.float64) + 0.3)
+    got = model.potential_gradient(q, prm)
+    want = jax.grad(model.potential)(q, prm)
+    assert model.separable
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * float(jnp.max(jnp.abs(want))))

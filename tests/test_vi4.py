@@ -47,13 +47,16 @@ def test_a_step_is_three_trapezoidal_steps_of_the_jump_fractions(case):
 
     def separate(q, p):
         subs = [SpacetimeVI()._step(model, prm, g * dt) for g in TRIPLE_JUMP]
+        # an explicit step's state carries the gradient at its configuration: each
+        # sub-step takes the one before's; a Newton step's own guesses are its own
+        explicit = SpacetimeVI().explicit_on(model)
 
         def macro(_, states):
-            q, p = states[-1][:2]
+            chain = states[-1]
             out = []
             for (step, _), state in zip(subs, states, strict=True):
-                new, _, _ = step((q, p) + state[2:])
-                q, p = new[:2]
+                new, _, _ = step(chain if explicit else chain[:2] + state[2:])
+                chain = new
                 out.append(new)
             return tuple(out)
 

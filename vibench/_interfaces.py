@@ -162,6 +162,10 @@ class AbstractModel(abc.ABC):
 
     #: True on a curved configuration space (``retract`` is not ``q + x``)
     lie: ClassVar[bool] = False
+    #: True when ``lagrangian(q, v) = 1/2 v . diag(mass_diagonal(prm)) v - potential(q, prm)``
+    #: on a vector space, with no constraints and no force: a variational scheme that
+    #: declares ``separable_weights`` then steps it explicitly (``vibench.schemes._variational``)
+    separable: ClassVar[bool] = False
 
     def retract(self, q, x):
         """``q`` moved by the tangent vector ``x`` (``q exp(x)`` to second order)."""
@@ -245,6 +249,12 @@ class AbstractModel(abc.ABC):
         import jax.numpy as jnp
 
         return jnp.zeros_like(v)
+
+    def potential_gradient(self, q, prm):
+        """``grad potential(q)`` of a separable model (``separable``): automatic by default."""
+        import jax
+
+        return jax.grad(self.potential)(q, prm)
 
     # --- derived quantities (automatic differentiation by default) -------
     def momentum(self, q, v, prm):

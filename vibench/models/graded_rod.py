@@ -83,6 +83,9 @@ class GradedRod(PlanarRod, SegmentedModel):
     def factors(self, prm):
         return jnp.where(jnp.asarray(self.stiff), prm["contrast"], 1.0)
 
+    def segment_factors(self, prm):
+        return self.factors(prm)
+
     def segment_energy(self, qa, qb, prm, seg):
         om, g1, g2 = pair_strains(qa, qb, self.h(prm))
         dens = prm["EI"] * om**2 + prm["EA"] * (g1 - 1.0) ** 2 + prm["GA"] * g2**2

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -35,6 +34,8 @@ class PlanarRod(AbstractModel):
     kind: ClassVar[str] = "lagrangian"
     closed: ClassVar[bool] = True
     free: ClassVar[bool] = True
+    #: ``kinetic - potential`` with the lumped (diagonal, constant) mass
+    separable: ClassVar[bool] = True
 
     def __init__(self, nodes: int):
         if int(nodes) != nodes or nodes < 2:
@@ -77,6 +78,40 @@ class PlanarRod(AbstractModel):
         dens = prm["EI"] * om**2 + prm["EA"] * (g1 - 1.0) ** 2 + prm["GA"] * g2**2
         return 0.5 * self.h(prm) * jnp.sum(dens)
 
+    def segment_factors(self, prm):
+        """Each segment's stiffness as a multiple of the rod's (1: a uniform rod)."""
+        return 1.0
+
+    def potential_gradient(self, q, prm):
+        """``grad potential`` in closed form: each segment's stress resultants (the axial
+        and shear forces ``n, m`` and the moment ``M``, per unit of its strains) acting on
+        its two nodes.  With ``phi`` the rotation at the segment's midpoint and ``d`` its
+        chord, ``dGamma_1 / dphi = Gamma_2`` and ``dGamma_2 / dphi = -Gamma_1``; the
+        automatic derivative is the same (tests/test_models.py) at several times the
+        cost (8 against under 3 us at 64 nodes), and every scheme on the rod takes it:
+        the variational steps and the Runge-Kutta baselines' ``acceleration``."""
+        g = q.reshape(self.nodes, 3)
+        th, r = g[:, 0], g[:, 1:]
+        h = self.h(prm)
+        k = self.segment_factors(prm)
+        mid = 0.5 * (th[1:] + th[:-1])
+        d = r[1:] - r[:-1]
+        c, s = jnp.cos(mid), jnp.sin(mid)
+        om = (th[1:] - th[:-1]) / h
+        g1 = (c * d[:, 0] + s * d[:, 1]) / h
+        g2 = (-s * d[:, 0] + c * d[:, 1]) / h
+        # dV / d(strain) per segment, times h (the segment's length)
+        n, m, mom = k * prm["EA"] * (g1 - 1.0) * h, k * prm["GA"] * g2 * h, k * prm["EI"] * om * h
+        fx, fy = (n * c - m * s) / h, (n * s + m * c) / h  # dV / dd
+        fphi = n * g2 - m * g1  # dV / dphi
+        t_seg = 0.5 * fphi
+        zero = jnp.zeros(1)
+        gth = (jnp.concatenate([-mom / h + t_seg, zero])
+               + jnp.concatenate([zero, mom / h + t_seg]))
+        gx = jnp.concatenate([-fx, zero]) + jnp.concatenate([zero, fx])
+        gy = jnp.concatenate([-fy, zero]) + jnp.concatenate([zero, fy])
+        return jnp.stack([gth, gx, gy], axis=1).reshape(-1)
+
     def kinetic(self, v, prm):
         return 0.5 * jnp.sum(self.mass_diagonal(prm) * v**2)
 
@@ -100,7 +135,7 @@ class PlanarRod(AbstractModel):
         return p / self.mass_diagonal(prm)
 
     def acceleration(self, q, v, prm):
-        return -jax.grad(self.potential)(q, prm) / self.mass_diagonal(prm)
+        return -self.potential_gradient(q, prm) / self.mass_diagonal(prm)
 
     # --- Noether momenta of the SE(2) symmetry ----------------------------
     def momentum_maps(self, q, p, prm):

@@ -195,8 +195,8 @@ GAIN_NOTE = (
     "`sum_e k_e` elements, so at the same macro accuracy it needs "
     "`sum_e k_e / (segments K)` of the time. Two things move the measured ratio from it: "
     "the per-update cost of each scheme's own step (the explicit event sequence against "
-    "`spacetime-vi`'s Newton step, which on this separable model converges in one "
-    "iteration; the column 'per-update cost'), and the accuracy each reaches at a given "
+    "`spacetime-vi`'s step, on this separable model explicit too: a kick, a drift and a "
+    "kick; the column 'per-update cost'), and the accuracy each reaches at a given "
     "macro step (the uniform scheme's small step is more accurate on the soft part than "
     "its target needs).")
 
