@@ -80,15 +80,21 @@ def _fake_rows(u_ref, shift, limit):
     return run
 
 
+def _two_scheme_onset():
+    """The onset search's plan of an explicit and an implicit scheme: the apparent u_cf of
+    the midpoint moves with dt (3 dt), the explicit one's does not but it is unstable
+    above 3e-4."""
+    names = ["spacetime-vi", "spacetime-vi-midpoint"]
+    plan = Plan(quick=False, schemes={n: _registry.get("scheme", n)() for n in names})
+    shift = {"spacetime-vi": lambda dt: 0.0, "spacetime-vi-midpoint": lambda dt: 3.0 * dt}
+    limit = {"spacetime-vi": 3e-4, "spacetime-vi-midpoint": 1.0}
+    return plan, 5.6, shift, limit
+
+
 def test_each_scheme_stops_at_its_largest_dt_within_tolerance():
     import pandas as pd
 
-    names = ["spacetime-vi", "spacetime-vi-midpoint"]
-    schemes = {n: _registry.get("scheme", n)() for n in names}
-    plan = Plan(quick=False, schemes=schemes)
-    u_ref = 5.6
-    shift = {"spacetime-vi": lambda dt: 0.0, "spacetime-vi-midpoint": lambda dt: 3.0 * dt}
-    limit = {"spacetime-vi": 3e-4, "spacetime-vi-midpoint": 1.0}
+    plan, u_ref, shift, limit = _two_scheme_onset()
     rows = run_to_end(scene.onset_search(plan, "scene"), _fake_rows(u_ref, shift, limit))
     runs = pd.DataFrame([r for r in rows if r["case"] == scene.ONSET_CASE and r["scheme"]])
     found = scene.apparent(runs).dropna(subset=["u_app"])
@@ -191,12 +197,7 @@ def test_summary_names_the_cheapest_and_what_the_other_family_costs():
 def test_cost_search_replays_the_onset_and_times_each_candidate_alone():
     import pandas as pd
 
-    names = ["spacetime-vi", "spacetime-vi-midpoint"]
-    schemes = {n: _registry.get("scheme", n)() for n in names}
-    plan = Plan(quick=False, schemes=schemes)
-    u_ref = 5.6
-    shift = {"spacetime-vi": lambda dt: 0.0, "spacetime-vi-midpoint": lambda dt: 3.0 * dt}
-    limit = {"spacetime-vi": 3e-4, "spacetime-vi-midpoint": 1.0}
+    plan, u_ref, shift, limit = _two_scheme_onset()
     runner = _fake_rows(u_ref, shift, limit)
     asked = []
 
