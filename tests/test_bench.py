@@ -496,7 +496,10 @@ def test_a_subset_run_keeps_the_whole_runs_bench_record_and_adds_its_own():
                         {"studies": None, "schemes": ["spacetime-vi"], "cases": None,
                          "cells_run": 3})
     assert len(third["subset_runs"]) == 2 and third["bench"] == whole
-    # a whole run starts the record again; so does a run of another grid
+    # a run that ran nothing (a fresh clone of a current store) changes nothing
+    assert _run_record(third, part, False, "default", {"cells_run": 0}) == third
+    # a complete run (the whole grid, nothing stored) starts the record again; so does a
+    # run of another grid
     assert _run_record(third, part, True, "default", {}) == {"grid": "default", "bench": part}
     assert _run_record(third, part, False, "quick", {"cells_run": 1}) == {
         "grid": "quick", "bench": part}

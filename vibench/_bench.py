@@ -409,7 +409,9 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
             "worker_recycles": tally.recycles,
             "worker_processes": len(tally.worker_peak_mb),
             **{k: round(v, 1) for k, v in phases.items()}}
-    store.write_views(_run_record(store.read_provenance(), this, whole, grid_name(quick, full),
+    # a whole run over an empty store made every row; any other run added to them
+    store.write_views(_run_record(store.read_provenance(), this,
+                                  whole and len(todo) == len(static), grid_name(quick, full),
                                   {"studies": study_names, "schemes": schemes, "cases": cases,
                                    "cells_run": tally.ran}))
     if report:
@@ -420,20 +422,25 @@ def bench(out: str | Path, *, quick: bool = False, study_names=None, schemes=Non
     return 0
 
 
-def _run_record(previous: dict, this: dict, whole: bool, grid: str, subset: dict) -> dict:
+def _run_record(previous: dict, this: dict, complete: bool, grid: str, subset: dict) -> dict:
     """The provenance's record of the runs that made the store.
 
-    ``bench``: the last whole run's figures (phases, memory, workers).  A subset run
-    (``--study``, ``--scheme`` or ``--case``) adds its own, with what it chose, to
-    ``subset_runs`` and keeps ``bench`` as it was, so that adding one study's rows to a
-    store does not pass its few seconds off as the whole bench's.  A whole run starts
-    the record again."""
-    if whole or not previous.get("bench") or previous.get("grid") != grid:
+    ``bench``: the figures (phases, memory, workers) of the last ``complete`` run, one
+    that ran the whole grid with nothing stored.  A later run that adds rows (a subset,
+    ``--study``, ``--scheme`` or ``--case``, or a whole run that recomputes the cells
+    whose code changed) adds its own, with what it chose, to ``subset_runs`` and keeps
+    ``bench`` as it was, so that adding a few rows to a store does not pass their
+    seconds off as the whole bench's; a run that ran nothing (a fresh clone of a
+    current store) leaves the record as it was."""
+    if complete or not previous.get("bench") or previous.get("grid") != grid:
         return {"grid": grid, "bench": this}
+    keep = {k: previous[k] for k in ("grid", "bench", "subset_runs") if k in previous}
+    if not subset.get("cells_run"):
+        return keep
     chosen = {k: list(v) for k, v in subset.items() if k != "cells_run" and v is not None}
     runs = list(previous.get("subset_runs") or [])
     runs.append({**chosen, "cells_run": subset.get("cells_run"), **this})
-    return {"grid": grid, "bench": previous["bench"], "subset_runs": runs}
+    return {**keep, "subset_runs": runs}
 
 
 def _warm_cells(timed: list[Cell], plan: Plan) -> list[Cell]:

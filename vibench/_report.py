@@ -247,8 +247,9 @@ def provenance_blocks(prov: dict) -> list:
                 "warm_compile_s", "worker_peak_mb"]
         frame = pd.DataFrame([{c: ", ".join(r[c]) if isinstance(r.get(c), list) else r.get(c)
                                for c in cols} for r in runs], columns=cols)
-        blocks += [Para("Rows added since by runs of a subset (`bench` above is the last "
-                        "whole run's):"), Table(frame.dropna(axis=1, how="all"))]
+        blocks += [Para("Rows added since by later runs (of a subset, or of the cells whose "
+                        "code changed; `bench` above is the last run of the whole grid into "
+                        "an empty store):"), Table(frame.dropna(axis=1, how="all"))]
     return blocks
 
 
