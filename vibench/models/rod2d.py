@@ -56,7 +56,9 @@ class PlanarRod(AbstractModel):
         w[[0, -1]] = 0.5
         return jnp.asarray(w)
 
-    def strains(self, q, prm):
+    def _segments(self, q, prm):
+        """``(Omega, Gamma_1, Gamma_2, cos phi, sin phi)`` per segment, ``phi`` the rotation
+        at its midpoint."""
         g = q.reshape(self.nodes, 3)
         th, r = g[:, 0], g[:, 1:]
         h = self.h(prm)
@@ -65,7 +67,10 @@ class PlanarRod(AbstractModel):
         c, s = jnp.cos(mid), jnp.sin(mid)
         gamma1 = (c * d[:, 0] + s * d[:, 1]) / h
         gamma2 = (-s * d[:, 0] + c * d[:, 1]) / h
-        return (th[1:] - th[:-1]) / h, gamma1, gamma2
+        return (th[1:] - th[:-1]) / h, gamma1, gamma2, c, s
+
+    def strains(self, q, prm):
+        return self._segments(q, prm)[:3]
 
     # --- Lagrangian pieces -------------------------------------------------
     def mass_diagonal(self, prm):
@@ -86,20 +91,17 @@ class PlanarRod(AbstractModel):
         """``grad potential`` in closed form: each segment's stress resultants (the axial
         and shear forces ``n, m`` and the moment ``M``, per unit of its strains) acting on
         its two nodes.  With ``phi`` the rotation at the segment's midpoint and ``d`` its
-        chord, ``dGamma_1 / dphi = Gamma_2`` and ``dGamma_2 / dphi = -Gamma_1``; the
-        automatic derivative is the same (tests/test_models.py) at several times the
-        cost (8 against under 3 us at 64 nodes), and every scheme on the rod takes it:
-        the variational steps and the Runge-Kutta baselines' ``acceleration``."""
-        g = q.reshape(self.nodes, 3)
-        th, r = g[:, 0], g[:, 1:]
+        chord, ``dGamma_1 / dphi = Gamma_2`` and ``dGamma_2 / dphi = -Gamma_1``.  The
+        automatic derivative is the same (tests/test_models.py); this one made the
+        explicit trapezoidal step on the stiff 64-node rod about 10% faster (three
+        interleaved pairs of runs), while Dopri8 there showed no change beyond its
+        run-to-run spread.  Every scheme on the rod takes it: the variational steps and
+        the Runge-Kutta baselines' ``acceleration``.  Most of its time (about 8 us of
+        a 10-14 us step at 64 nodes) is XLA evaluating the segments' cos and sin again
+        inside its fusions: with them replaced by polynomials it takes under 3 us."""
         h = self.h(prm)
         k = self.segment_factors(prm)
-        mid = 0.5 * (th[1:] + th[:-1])
-        d = r[1:] - r[:-1]
-        c, s = jnp.cos(mid), jnp.sin(mid)
-        om = (th[1:] - th[:-1]) / h
-        g1 = (c * d[:, 0] + s * d[:, 1]) / h
-        g2 = (-s * d[:, 0] + c * d[:, 1]) / h
+        om, g1, g2, c, s = self._segments(q, prm)
         # dV / d(strain) per segment, times h (the segment's length)
         n, m, mom = k * prm["EA"] * (g1 - 1.0) * h, k * prm["GA"] * g2 * h, k * prm["EI"] * om * h
         fx, fy = (n * c - m * s) / h, (n * s + m * c) / h  # dV / dd
