@@ -163,9 +163,8 @@ class _Tracking(diffrax.AbstractStepSizeController):
         state, acc = controller_state
         keep, tprev, tnext, jump, state, result = self.inner.adapt_step_size(
             t0, t1, y0, y1_candidate, args, y_error, error_order, state)
-        acc = jax.lax.cond(self.fold & keep,
-                           lambda a: extremes_update(a, self.measure(y1_candidate)),
-                           lambda a: a, acc)
+        # a select, not a ``lax.cond`` (as in ``vibench._loops.frame_loop``)
+        acc = extremes_update(acc, self.measure(y1_candidate), keep=self.fold & keep)
         return keep, tprev, tnext, jump, (state, acc), result
 
 

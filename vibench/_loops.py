@@ -100,11 +100,11 @@ def frame_loop(
     index of each frame, the total iteration count, the failing step (-1 if
     none), the failure code and the extremes over every step (``extremes_out``;
     None without ``measure``, a function of the saved part as ``step_measures``'s
-    result of it; ``fold``, traced, switches the accumulation off where the frames are
-    every step, without another executable; ``acc0``: the accumulator at the initial
-    state, ``extremes_init`` of its measures, where the caller has it from elsewhere,
-    so that the executable holds no second copy of ``measure``).  Only the saved part
-    is tested for finiteness.
+    result of it; ``fold``, traced, switches the accumulation off (the measures are still
+    taken) where the frames are every step, without another executable; ``acc0``: the
+    accumulator at the initial state, ``extremes_init`` of its measures, where the caller
+    has it from elsewhere, so that the executable holds no second copy of ``measure``).
+    Only the saved part is tested for finiteness.
     """
     fold_in = measure is not None
 
@@ -122,9 +122,9 @@ def frame_loop(
             fail = ~finite | ~conv
             code = jnp.where(fail & (bad < 0), jnp.where(finite, SOLVE_FAILED, NOT_FINITE), code)
             bad = jnp.where(fail & (bad < 0), k + 1, bad)
-            if fold_in:
-                acc = jax.lax.cond(fold, lambda a: extremes_update(a, measure(save(new))),
-                                   lambda a: a, acc)
+            if fold_in:  # a select, not a ``lax.cond``: the conditional cost more per
+                # step than the measures it skipped (2.4 of 8 us on the 64-node rod)
+                acc = extremes_update(acc, measure(save(new)), keep=fold)
             return new, k + 1, its + it, bad, code, acc
 
         carry = jax.lax.while_loop(cond, body, carry)
