@@ -64,7 +64,15 @@ class PlanarRod(AbstractModel):
         h = self.h(prm)
         mid = 0.5 * (th[1:] + th[:-1])
         d = r[1:] - r[:-1]
-        c, s = jnp.cos(mid), jnp.sin(mid)
+        # the rotation as the unit complex number exp(i phi), taken from ``phi`` converted
+        # to complex and multiplied by i: XLA evaluates it once per segment, where it
+        # evaluated ``cos`` and ``sin`` again in every fusion that used them (and
+        # ``lax.complex(0, phi)``, which it rewrites into them).  Measured on the 64-node
+        # rod: the gradient 8.4 -> 3.6-3.9 us; with the measures' select
+        # (``vibench._loops``), the explicit step and Dopri8 about 1.6x faster
+        cdtype = jnp.complex128 if mid.dtype == jnp.float64 else jnp.complex64
+        rot = jnp.exp(mid.astype(cdtype) * 1j)
+        c, s = rot.real, rot.imag
         gamma1 = (c * d[:, 0] + s * d[:, 1]) / h
         gamma2 = (-s * d[:, 0] + c * d[:, 1]) / h
         return (th[1:] - th[:-1]) / h, gamma1, gamma2, c, s
@@ -96,9 +104,7 @@ class PlanarRod(AbstractModel):
         explicit trapezoidal step on the stiff 64-node rod about 10% faster (three
         interleaved pairs of runs), while Dopri8 there showed no change beyond its
         run-to-run spread.  Every scheme on the rod takes it: the variational steps and
-        the Runge-Kutta baselines' ``acceleration``.  Most of its time (about 8 us of
-        a 10-14 us step at 64 nodes) is XLA evaluating the segments' cos and sin again
-        inside its fusions: with them replaced by polynomials it takes under 3 us."""
+        the Runge-Kutta baselines' ``acceleration``."""
         h = self.h(prm)
         k = self.segment_factors(prm)
         om, g1, g2, c, s = self._segments(q, prm)
