@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vibench._interfaces import BadInput
-from vibench.models.rod2d import PlanarRod
+from vibench.models.rod2d import PlanarRod, segment_strains
 
 
 class SegmentedModel(abc.ABC):
@@ -45,16 +45,6 @@ class SegmentedModel(abc.ABC):
     @abc.abstractmethod
     def reference_configuration(self, prm) -> np.ndarray:
         """The stress-free configuration (``n_coords``), where element frequencies are taken."""
-
-
-def pair_strains(qa, qb, h):
-    """``(Omega, Gamma_1, Gamma_2)`` of segments from their end nodes ``(theta, x, y)``,
-    with the rotation at the segment's midpoint (``PlanarRod.strains``)."""
-    mid = 0.5 * (qa[:, 0] + qb[:, 0])
-    d = qb[:, 1:] - qa[:, 1:]
-    c, s = jnp.cos(mid), jnp.sin(mid)
-    return ((qb[:, 0] - qa[:, 0]) / h, (c * d[:, 0] + s * d[:, 1]) / h,
-            (-s * d[:, 0] + c * d[:, 1]) / h)
 
 
 def stiff_segments(nodes: int, start: float, extent: float) -> np.ndarray:
@@ -87,13 +77,13 @@ class GradedRod(PlanarRod, SegmentedModel):
         return self.factors(prm)
 
     def segment_energy(self, qa, qb, prm, seg):
-        om, g1, g2 = pair_strains(qa, qb, self.h(prm))
+        om, g1, g2 = segment_strains(qa, qb, self.h(prm))[:3]
         dens = prm["EI"] * om**2 + prm["EA"] * (g1 - 1.0) ** 2 + prm["GA"] * g2**2
         return 0.5 * self.h(prm) * self.factors(prm)[seg] * dens
 
     def strains(self, q, prm):
         g = q.reshape(self.nodes, 3)
-        return pair_strains(g[:-1], g[1:], self.h(prm))
+        return segment_strains(g[:-1], g[1:], self.h(prm))[:3]
 
     def potential(self, q, prm):
         g = q.reshape(self.nodes, 3)

@@ -57,25 +57,9 @@ class PlanarRod(AbstractModel):
         return jnp.asarray(w)
 
     def _segments(self, q, prm):
-        """``(Omega, Gamma_1, Gamma_2, cos phi, sin phi)`` per segment, ``phi`` the rotation
-        at its midpoint."""
+        """``(Omega, Gamma_1, Gamma_2, cos phi, sin phi)`` per segment (``segment_strains``)."""
         g = q.reshape(self.nodes, 3)
-        th, r = g[:, 0], g[:, 1:]
-        h = self.h(prm)
-        mid = 0.5 * (th[1:] + th[:-1])
-        d = r[1:] - r[:-1]
-        # the rotation as the unit complex number exp(i phi), taken from ``phi`` converted
-        # to complex and multiplied by i: XLA evaluates it once per segment, where it
-        # evaluated ``cos`` and ``sin`` again in every fusion that used them (and
-        # ``lax.complex(0, phi)``, which it rewrites into them).  Measured on the 64-node
-        # rod: the gradient 8.4 -> 3.6-3.9 us; with the measures' select
-        # (``vibench._loops``), the explicit step and Dopri8 about 1.6x faster
-        cdtype = jnp.complex128 if mid.dtype == jnp.float64 else jnp.complex64
-        rot = jnp.exp(mid.astype(cdtype) * 1j)
-        c, s = rot.real, rot.imag
-        gamma1 = (c * d[:, 0] + s * d[:, 1]) / h
-        gamma2 = (-s * d[:, 0] + c * d[:, 1]) / h
-        return (th[1:] - th[:-1]) / h, gamma1, gamma2, c, s
+        return segment_strains(g[:-1], g[1:], self.h(prm))
 
     def strains(self, q, prm):
         return self._segments(q, prm)[:3]
@@ -157,3 +141,22 @@ class PlanarRod(AbstractModel):
         lin = jnp.sum(jnp.linalg.norm(m[:, 1:], axis=1))
         ang = jnp.sum(jnp.abs(g[:, 1] * m[:, 2] - g[:, 2] * m[:, 1]) + jnp.abs(m[:, 0]))
         return {"linear": lin, "angular": ang}
+
+
+def segment_strains(qa, qb, h):
+    """``(Omega, Gamma_1, Gamma_2, cos phi, sin phi)`` of segments from their end nodes
+    ``qa``, ``qb`` (rows ``(theta, x, y)``), ``phi`` the rotation at the midpoint.
+
+    The rotation is the unit complex number ``exp(i phi)``, from ``phi`` converted to
+    complex and multiplied by ``i``: XLA evaluates it once per segment, where it
+    evaluated ``cos`` and ``sin`` again in every fusion that used them (and
+    ``lax.complex(0, phi)``, which it rewrites into them).  Measured on the 64-node rod:
+    the gradient 8.4 -> 3.6-3.9 us; with the measures' select (``vibench._loops``), the
+    explicit step and Dopri8 about 1.6x faster."""
+    mid = 0.5 * (qa[:, 0] + qb[:, 0])
+    d = qb[:, 1:] - qa[:, 1:]
+    cdtype = jnp.complex128 if mid.dtype == jnp.float64 else jnp.complex64
+    rot = jnp.exp(mid.astype(cdtype) * 1j)
+    c, s = rot.real, rot.imag
+    return ((qb[:, 0] - qa[:, 0]) / h, (c * d[:, 0] + s * d[:, 1]) / h,
+            (-s * d[:, 0] + c * d[:, 1]) / h, c, s)
