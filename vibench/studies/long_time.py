@@ -40,15 +40,32 @@ STIFF_DTS = (2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4)
 #: a whole number of the largest step, so that every rung ends at the same time and
 #: shares one reference solution
 STIFF_T = round(100 * LOWEST_PERIOD / STIFF_DTS[0]) * STIFF_DTS[0]
-#: the stiff rod at 64 nodes, where the axial CFL limit binds (h / c_axial = 1.6e-4):
-#: over ten periods of its lowest mode
+#: the stiff rod at 64 nodes, where the axial CFL limit binds (``_cfl``): over ten
+#: periods of its lowest mode
 STIFF64_NODES = 64
-STIFF64_DTS = (1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5)
-STIFF64_T = round(10 * LOWEST_PERIOD / STIFF64_DTS[0]) * STIFF64_DTS[0]
+STIFF64_T = round(10 * LOWEST_PERIOD / 1e-3) * 1e-3
+
+
+def _cfl(nodes: int) -> float:
+    """The axial CFL limit ``h / c_axial`` of the stiff rod at ``nodes`` (its length and
+    ``rhoA`` are 1, so ``c_axial = sqrt(EA)``): 1.6e-4 at 64 nodes."""
+    return 1.0 / (nodes - 1) / math.sqrt(dict(STIFF)["EA"])
+
+
+def _inside_cfl(nodes: int, t_final: float, fraction: float = 0.9) -> float:
+    """The largest step dividing ``t_final`` at most ``fraction`` of the axial CFL limit:
+    the explicit schemes' cheapest stable step, which the halving ladder brackets only
+    to a factor of two (at 64 nodes 2.5e-4 is past the limit and 1.25e-4 is 0.78 of it)."""
+    return t_final / math.ceil(t_final / (fraction * _cfl(nodes)))
+
+
+#: halving from 1e-3, with a rung just inside the axial limit; every rung divides STIFF64_T
+STIFF64_DTS = (1e-3, 5e-4, 2.5e-4, _inside_cfl(STIFF64_NODES, STIFF64_T), 1.25e-4, 6.25e-5)
 #: at 256 nodes (full grid) over the same horizon, the axial limit four times smaller:
-#: the ladder goes two rungs further down (every rung divides STIFF64_T)
+#: the ladder goes two rungs further down
 STIFF256_NODES = 256
-STIFF256_DTS = STIFF64_DTS[1:] + (3.125e-5, 1.5625e-5)
+STIFF256_DTS = (5e-4, 2.5e-4, 1.25e-4, 6.25e-5, _inside_cfl(STIFF256_NODES, STIFF64_T),
+                3.125e-5, 1.5625e-5)
 #: the cantilever below flutter (0.8 u_cf): 3 periods of its slow mode
 CANTILEVER_FACTOR, CANTILEVER_T = 0.8, 2.0
 CANTILEVER_DTS = (4e-3, 1e-3, 2.5e-4, 1e-4)
