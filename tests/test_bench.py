@@ -154,6 +154,15 @@ def test_batches_group_cells_that_share_an_executable():
     assert {c.nodes for c in groups[0]} == {16} or len(groups[0]) == 2
 
 
+def test_batches_start_the_linear_theory_and_references_before_the_costliest_runs():
+    runs = [Cell("free-rod-2d", "spacetime-vi", nodes=64, dt=1e-5, steps=10**6, study="a")]
+    scan = Cell("garden-hose-3d", None, nodes=8, task="extrapolate", study="verification")
+    reference = Cell("free-rod-2d", "diffrax-dopri8", nodes=8, dt=0.5, steps=1,
+                     task="reference", study="t")
+    groups = batches(runs + [scan, reference])
+    assert [b[0].task for b in groups] == ["extrapolate", "reference", "run"]
+
+
 @pytest.mark.xdist_group("stretch3")
 def test_a_warm_run_compiles_the_timed_runs_executable_and_stores_no_row(tmp_path,
                                                                          monkeypatch):

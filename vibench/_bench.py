@@ -28,7 +28,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
-import math
 import signal
 import sys
 import threading
@@ -81,21 +80,30 @@ def _batch_key(cell: Cell) -> tuple:
     return (cell.task, cell.case, cell.scheme or "", cell.nodes or 0)
 
 
+#: the tasks whose cost the step count does not tell and which can take a minute: a timing
+#: study's reference (a Dopri8 solve at rtol 1e-12 to its horizon, 5 to 45 s) and the
+#: linear theory's scans and extrapolations in nodes (the 3-D hose's took 72 s)
+LEADING_TASKS = frozenset({"reference", "extrapolate", "stability"})
+
+
+def _leads(cells: list[Cell]) -> bool:
+    """Whether a batch starts before the searches and the other batches (``LEADING_TASKS``):
+    one such cell started last is the bench's tail, while two workers share everything else."""
+    return any(c.task in LEADING_TASKS for c in cells)
+
+
 def _cost(cells: list[Cell]) -> float:
-    """A rough size of a batch, to start the longest first.  A timing study's reference (a
-    Dopri8 solve at rtol 1e-12 to its horizon, 5 to 40 s) counts as the costliest batch (the
-    searches' rounds still start before any batch)."""
-    if any(c.task == "reference" for c in cells):
-        return math.inf
+    """A rough size of a batch, to start the longest first (the leading ones by their nodes)."""
     return sum((c.steps or 10_000) * (c.nodes or 16) * max(c.repeats, 1) for c in cells)
 
 
 def batches(cells: list[Cell]) -> list[list[Cell]]:
-    """Cells grouped by the executable they share, costliest batch first."""
+    """Cells grouped by the executable they share: the leading ones (``_leads``) first, then
+    the costliest."""
     groups: dict[tuple, list[Cell]] = {}
     for c in cells:
         groups.setdefault(_batch_key(c), []).append(c)
-    return sorted(groups.values(), key=lambda b: (-_cost(b), _batch_key(b[0])))
+    return sorted(groups.values(), key=lambda b: (not _leads(b), -_cost(b), _batch_key(b[0])))
 
 
 @dataclasses.dataclass
@@ -161,12 +169,10 @@ class _Engine:
                     flying.append(self._submit(batch, tag=k))
                 return
 
-        for k in range(len(searches)):
-            if len(flying) >= width:
-                # searches start as workers free up; queue them in order
-                queue.insert(0, ("search", k))
-            else:
-                ask(k, None)
+        # the leading batches, then the searches' first rounds (their later rounds are
+        # submitted as the rows they wait for arrive), then the other batches, costliest first
+        lead = sum(1 for b in queue if _leads(b))
+        queue[lead:lead] = [("search", k) for k in range(len(searches))]
         while queue or flying:
             while queue and len(flying) < width:
                 item = queue.pop(0)
