@@ -140,32 +140,66 @@ def _group_gradient(model: SegmentedModel, prm, idx: np.ndarray):
     return grad
 
 
+def _fine_gradient(model: SegmentedModel, prm, idx: np.ndarray, nodes: np.ndarray):
+    """``q_fine -> grad sum_{e in idx} V_e`` on the sub-state of the nodes ``nodes`` (sorted,
+    holding both ends of every segment in ``idx``), flat."""
+    d = model.dof_per_node
+    pos = np.searchsorted(nodes, idx)  # each segment's first node in the sub-state
+    contiguous = bool(np.all(np.diff(pos) == 1) and np.all(nodes[pos + 1] == idx + 1))
+    lo, hi = int(pos[0]), int(pos[-1]) + 1
+    pos_b = np.searchsorted(nodes, idx + 1)
+
+    def energy(qa, qb):
+        return jnp.sum(model.segment_energy(qa, qb, prm, idx))
+
+    def grad(q):
+        g = q.reshape(len(nodes), d)
+        if contiguous:
+            ga, gb = jax.grad(energy, argnums=(0, 1))(g[lo:hi], g[lo + 1:hi + 1])
+            out = jnp.zeros_like(g).at[lo:hi].add(ga).at[lo + 1:hi + 1].add(gb)
+        else:
+            ga, gb = jax.grad(energy, argnums=(0, 1))(g[pos], g[pos_b])
+            out = jnp.zeros_like(g).at[pos].add(ga).at[pos_b].add(gb)
+        return out.reshape(-1)
+
+    return grad
+
+
 def macro_step(model: SegmentedModel, prm, dt, levels: np.ndarray):
     """``((q, p, g_half)) -> (state, counts, converged)``: one macro step of ``dt``.
 
     ``g_half`` is ``sum_e grad V_e(q) / (2 k_e)`` at the current ``q``: the half kick's
     gradient, computed at the end of each macro step and reused at the start of the next.
+    The fine sub-steps move only the nodes of the elements above level 1 (the others
+    drift at constant velocity between the macro step's two kicks, in one drift), so a
+    sub-step costs the fine elements' share of the rod, not the whole rod.
     """
+    d = model.dof_per_node
     top = int(levels.max())
     by_level = {int(k): _group_gradient(model, prm, np.flatnonzero(levels == k))
                 for k in np.unique(levels)}
     inv_m = 1.0 / model.mass_diagonal(prm)
     tau = dt / top
+
+    def half(q):
+        return sum(0.5 / k * by_level[k](q) for k in by_level)
+
+    fine_segments = np.flatnonzero(levels > 1)
+    # the fine nodes, as flat coordinates (node-major), and the fine levels' gradients on them
+    nodes = np.unique(np.concatenate([fine_segments, fine_segments + 1]))
+    coords = (nodes[:, None] * d + np.arange(d)).reshape(-1)
+    fine = {int(k): _fine_gradient(model, prm, np.flatnonzero(levels == k), nodes)
+            for k in np.unique(levels) if k > 1}
     # the levels whose instants fall on fine sub-step j (1 .. top - 1), and the distinct
     # patterns among them: the branches of the scan's switch
-    active = [tuple(k for k in by_level if j % (top // k) == 0) for j in range(1, top)]
+    active = [tuple(k for k in fine if j % (top // k) == 0) for j in range(1, top)]
     patterns = sorted(set(active))
     index = np.array([patterns.index(a) for a in active], dtype=np.int32)
+    branches = [(lambda q, pat=pat: sum(1.0 / k * fine[k](q) for k in pat)) for pat in patterns]
 
-    def impulse(pattern, weight):
-        return lambda q: sum(weight / k * by_level[k](q) for k in pattern)
-
-    branches = [impulse(pat, 1.0) for pat in patterns]
-    half = impulse(tuple(by_level), 0.5)
-
-    def sub(carry, branch):
+    def sub(carry, branch, inv_mf):
         q, p = carry
-        q = q + tau * inv_m * p
+        q = q + tau * inv_mf * p
         kick = branches[0](q) if len(branches) == 1 else jax.lax.switch(branch, branches, q)
         return (q, p - dt * kick), None
 
@@ -173,7 +207,11 @@ def macro_step(model: SegmentedModel, prm, dt, levels: np.ndarray):
         q, p, g_half = state
         p = p - dt * g_half
         if top > 1:
-            (q, p), _ = jax.lax.scan(sub, (q, p), jnp.asarray(index))
+            (qf, pf), _ = jax.lax.scan(lambda c, b: sub(c, b, inv_m[coords]),
+                                       (q[coords], p[coords]), jnp.asarray(index))
+            # the other nodes drift the same top - 1 sub-steps at once
+            q = (q + (top - 1) * tau * inv_m * p).at[coords].set(qf)
+            p = p.at[coords].set(pf)
         q = q + tau * inv_m * p
         g_half = half(q)
         return (q, p - dt * g_half, g_half), jnp.zeros(2, int), jnp.asarray(True)

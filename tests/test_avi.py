@@ -92,6 +92,21 @@ def test_compiled_schedule_is_the_event_sequence():
     assert np.abs(traj.p[-1] - p_ref).max() <= 1e3 * EPS * np.abs(p_ref).max()
 
 
+def test_compiled_schedule_is_the_event_sequence_with_apart_stiff_segments():
+    """Two stiff segments apart (the first and the fourth of five): the fine sub-steps move
+    only their nodes, gathered from two places, and still take the event sequence's states."""
+    from vibench.models.graded_rod import GradedRod
+
+    case = make_case("graded-rod", 6, {"contrast": 9.0, "start": 0.5, "extent": 0.5})
+    case.model = GradedRod(6, [True, False, False, True, False])
+    assert list(_registry.scheme("spacetime-avi").levels(case)) == [3, 1, 1, 3, 1]
+    dt, steps = 2e-3, 7
+    q_ref, p_ref = _event_loop(case, dt, steps)
+    traj = _registry.scheme("spacetime-avi").solve(case, dt, steps, frames=steps + 1)
+    assert np.abs(traj.q[-1] - q_ref).max() <= 1e3 * EPS * np.abs(q_ref).max()
+    assert np.abs(traj.p[-1] - p_ref).max() <= 1e3 * EPS * np.abs(p_ref).max()
+
+
 def test_coincides_with_spacetime_vi_where_every_level_is_one():
     """Contrast 1: every element at level 1, the scheme is Stoermer-Verlet, which is what
     the trapezoidal spacetime-vi is on a separable model; the same states to its Newton
