@@ -46,9 +46,10 @@ would make one implicit system per macro step (docs/studies.md, "Why the tubes
 are not stepped asynchronously").
 
 Compiled: the elements are grouped by level; one macro step is a half kick of
-all, then ``K - 1`` fine sub-steps in a ``lax.scan`` (drift every node, kick the
-groups whose instants fall there, a ``lax.switch`` over the distinct patterns of
-active groups), then a drift and a half kick of all (whose gradients the next
+all, then ``K - 1`` fine sub-steps in a ``lax.scan`` over the nodes of the elements
+above level 1 only (drift them, kick the groups whose instants fall there, a
+``lax.switch`` over the distinct patterns of active groups; the other nodes' drifts
+are taken as one), then a drift and a half kick of all (whose gradients the next
 macro step reuses).  No Python loop over events; one executable per mesh and
 level pattern, ``dt`` and the step count traced.
 """
