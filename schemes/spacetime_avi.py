@@ -119,36 +119,14 @@ def levels_of(omega: np.ndarray) -> np.ndarray:
     return divisors[np.searchsorted(divisors, k)]
 
 
-def _group_gradient(model: SegmentedModel, prm, idx: np.ndarray):
-    """``q -> grad sum_{e in idx} V_e(q)`` (flat), gathering only the group's nodes."""
-    n, d = model.nodes, model.dof_per_node
-    contiguous = bool(np.all(np.diff(idx) == 1))
-    lo, hi = int(idx[0]), int(idx[-1]) + 1
-
-    def energy(qa, qb):
-        return jnp.sum(model.segment_energy(qa, qb, prm, idx))
-
-    def grad(q):
-        g = q.reshape(n, d)
-        if contiguous:
-            ga, gb = jax.grad(energy, argnums=(0, 1))(g[lo:hi], g[lo + 1:hi + 1])
-            out = jnp.zeros((n, d)).at[lo:hi].add(ga).at[lo + 1:hi + 1].add(gb)
-        else:
-            ga, gb = jax.grad(energy, argnums=(0, 1))(g[idx], g[idx + 1])
-            out = jnp.zeros((n, d)).at[idx].add(ga).at[idx + 1].add(gb)
-        return out.reshape(-1)
-
-    return grad
-
-
-def _fine_gradient(model: SegmentedModel, prm, idx: np.ndarray, nodes: np.ndarray):
-    """``q_fine -> grad sum_{e in idx} V_e`` on the sub-state of the nodes ``nodes`` (sorted,
-    holding both ends of every segment in ``idx``), flat."""
+def _group_gradient(model: SegmentedModel, prm, idx: np.ndarray, nodes: np.ndarray | None = None):
+    """``q -> grad sum_{e in idx} V_e`` (flat), gathering only the group's nodes, on the state
+    of ``nodes`` (sorted, holding both ends of every segment in ``idx``; default: all)."""
     d = model.dof_per_node
-    pos = np.searchsorted(nodes, idx)  # each segment's first node in the sub-state
-    contiguous = bool(np.all(np.diff(pos) == 1) and np.all(nodes[pos + 1] == idx + 1))
-    lo, hi = int(pos[0]), int(pos[-1]) + 1
-    pos_b = np.searchsorted(nodes, idx + 1)
+    nodes = np.arange(model.nodes) if nodes is None else nodes
+    pos_a, pos_b = np.searchsorted(nodes, idx), np.searchsorted(nodes, idx + 1)
+    contiguous = bool(np.all(np.diff(pos_a) == 1) and np.all(pos_b == pos_a + 1))
+    lo, hi = int(pos_a[0]), int(pos_a[-1]) + 1
 
     def energy(qa, qb):
         return jnp.sum(model.segment_energy(qa, qb, prm, idx))
@@ -159,8 +137,8 @@ def _fine_gradient(model: SegmentedModel, prm, idx: np.ndarray, nodes: np.ndarra
             ga, gb = jax.grad(energy, argnums=(0, 1))(g[lo:hi], g[lo + 1:hi + 1])
             out = jnp.zeros_like(g).at[lo:hi].add(ga).at[lo + 1:hi + 1].add(gb)
         else:
-            ga, gb = jax.grad(energy, argnums=(0, 1))(g[pos], g[pos_b])
-            out = jnp.zeros_like(g).at[pos].add(ga).at[pos_b].add(gb)
+            ga, gb = jax.grad(energy, argnums=(0, 1))(g[pos_a], g[pos_b])
+            out = jnp.zeros_like(g).at[pos_a].add(ga).at[pos_b].add(gb)
         return out.reshape(-1)
 
     return grad
@@ -189,7 +167,7 @@ def macro_step(model: SegmentedModel, prm, dt, levels: np.ndarray):
     # the fine nodes, as flat coordinates (node-major), and the fine levels' gradients on them
     nodes = np.unique(np.concatenate([fine_segments, fine_segments + 1]))
     coords = (nodes[:, None] * d + np.arange(d)).reshape(-1)
-    fine = {int(k): _fine_gradient(model, prm, np.flatnonzero(levels == k), nodes)
+    fine = {int(k): _group_gradient(model, prm, np.flatnonzero(levels == k), nodes)
             for k in np.unique(levels) if k > 1}
     # the levels whose instants fall on fine sub-step j (1 .. top - 1), and the distinct
     # patterns among them: the branches of the scan's switch
@@ -198,7 +176,9 @@ def macro_step(model: SegmentedModel, prm, dt, levels: np.ndarray):
     index = np.array([patterns.index(a) for a in active], dtype=np.int32)
     branches = [(lambda q, pat=pat: sum(1.0 / k * fine[k](q) for k in pat)) for pat in patterns]
 
-    def sub(carry, branch, inv_mf):
+    inv_mf = inv_m[coords]
+
+    def sub(carry, branch):
         q, p = carry
         q = q + tau * inv_mf * p
         kick = branches[0](q) if len(branches) == 1 else jax.lax.switch(branch, branches, q)
@@ -208,8 +188,7 @@ def macro_step(model: SegmentedModel, prm, dt, levels: np.ndarray):
         q, p, g_half = state
         p = p - dt * g_half
         if top > 1:
-            (qf, pf), _ = jax.lax.scan(lambda c, b: sub(c, b, inv_m[coords]),
-                                       (q[coords], p[coords]), jnp.asarray(index))
+            (qf, pf), _ = jax.lax.scan(sub, (q[coords], p[coords]), jnp.asarray(index))
             # the other nodes drift the same top - 1 sub-steps at once
             q = (q + (top - 1) * tau * inv_m * p).at[coords].set(qf)
             p = p.at[coords].set(pf)
